@@ -1,0 +1,273 @@
+//! The calibration model: per actuator, where it sits, its ambient pressure,
+//! `P_int(V)`, `a(V)`, `k(V)`, the volume range where they hold, and its
+//! contact noise floor. Serialisable (postcard for the device, TOML for
+//! people) and checked before use.
+
+use heapless::Vec;
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    MAX_ACTUATORS, Real,
+    curve::{Curve, CurveError},
+    geometry::{Geometry, GeometryError},
+};
+
+/// The version of the calibration model this code reads and writes.
+pub const CALIBRATION_VERSION: u16 = 1;
+
+/// The MPRLS0025PA's range, 0–25 psi absolute, in kPa.
+pub const MPRLS0025PA_RANGE_KPA: [f64; 2] = [0.0, 172.369];
+
+/// One actuator's calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
+pub struct Actuator<T: Real> {
+    /// Direction of the actuator in the robot's x-y plane (degrees).
+    pub phi_deg: T,
+    /// Axial offset from the robot's centre (mm, positive distal).
+    pub z_mm: T,
+    /// Absolute pressure at zero volume when calibrated (kPa).
+    pub ambient_kpa: T,
+    /// The largest volume of the free-inflation sweeps (µL).
+    pub max_volume_ul: T,
+    /// Volumes where `a` and `k` were characterised, `[lowest, highest]` (µL).
+    pub volume_range_ul: [T; 2],
+    /// Force that free-inflation pressure noise alone reads as (mN): the
+    /// default contact threshold.
+    pub noise_floor_mn: T,
+    /// `P_int(V) − ambient`: free-inflation pressure above ambient (kPa).
+    pub p_int_gauge_kpa: Curve<T>,
+    /// `a(V)`: force per kPa of external pressure (mN/kPa).
+    pub transmission_mn_per_kpa: Curve<T>,
+    /// `k(V)`: stiffness along the actuator's axis (N/mm).
+    pub stiffness_n_per_mm: Curve<T>,
+}
+
+/// A whole robot's calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
+pub struct Calibration<T: Real> {
+    /// Must equal [`CALIBRATION_VERSION`].
+    pub version: u16,
+    /// Identifies this calibration on the device and in logs.
+    pub id: u32,
+    /// Readings outside `[min, max]` (kPa) are sensor faults.
+    pub sensor_range_kpa: [T; 2],
+    /// Actuators 1..n in order.
+    pub actuators: Vec<Actuator<T>, MAX_ACTUATORS>,
+}
+
+/// Which part of a calibration is at fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Field {
+    /// `phi_deg` or `z_mm`.
+    Geometry,
+    /// `ambient_kpa`.
+    Ambient,
+    /// `max_volume_ul` or `volume_range_ul`.
+    VolumeRange,
+    /// `noise_floor_mn`.
+    NoiseFloor,
+    /// `p_int_gauge_kpa`.
+    InternalPressure,
+    /// `transmission_mn_per_kpa`.
+    Transmission,
+    /// `stiffness_n_per_mm`.
+    Stiffness,
+}
+
+impl Field {
+    /// The field's name in the calibration file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Field::Geometry => "phi_deg/z_mm",
+            Field::Ambient => "ambient_kpa",
+            Field::VolumeRange => "volume_range_ul",
+            Field::NoiseFloor => "noise_floor_mn",
+            Field::InternalPressure => "p_int_gauge_kpa",
+            Field::Transmission => "transmission_mn_per_kpa",
+            Field::Stiffness => "stiffness_n_per_mm",
+        }
+    }
+}
+
+/// Why a calibration was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CalibrationError {
+    /// Written by a different version of the model.
+    Version(u16),
+    /// No actuators.
+    NoActuators,
+    /// The sensor range is not finite and increasing.
+    SensorRange,
+    /// An actuator's field is malformed (actuator 1-based).
+    Curve {
+        /// Actuator, 1-based.
+        actuator: usize,
+        /// The curve at fault.
+        field: Field,
+        /// What is wrong with it.
+        error: CurveError,
+    },
+    /// An actuator's number is not finite or out of its sane range.
+    Value {
+        /// Actuator, 1-based.
+        actuator: usize,
+        /// The field at fault.
+        field: Field,
+    },
+    /// `a(V)` or `k(V)` is not positive somewhere in the valid range.
+    NotPositive {
+        /// Actuator, 1-based.
+        actuator: usize,
+        /// `Transmission` or `Stiffness`.
+        field: Field,
+        /// The smallest value found over the valid range.
+        min: f64,
+    },
+    /// The actuators' directions do not span the task space (`H` rank < 4).
+    Geometry(GeometryError),
+    /// `H Hᵀ` is singular: the actuators cannot resist every wrench.
+    RankDeficient,
+}
+
+impl core::fmt::Display for CalibrationError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Version(v) => write!(
+                f,
+                "calibration version {v}, this program reads version {CALIBRATION_VERSION}"
+            ),
+            Self::NoActuators => write!(f, "no actuators"),
+            Self::SensorRange => write!(f, "sensor_range_kpa must be finite and increasing"),
+            Self::Curve {
+                actuator,
+                field,
+                error,
+            } => {
+                let what = match error {
+                    CurveError::Shape => "needs as many knots, values and slopes, at least one",
+                    CurveError::NonFinite => "has a value that is not a finite number",
+                    CurveError::Unordered => "knots must be strictly increasing",
+                };
+                write!(f, "actuator {actuator}: {} {what}", field.name())
+            }
+            Self::Value { actuator, field } => {
+                write!(
+                    f,
+                    "actuator {actuator}: {} is not finite or out of range",
+                    field.name()
+                )
+            }
+            Self::NotPositive {
+                actuator,
+                field,
+                min,
+            } => write!(
+                f,
+                "actuator {actuator}: {} must be > 0 over volume_range_ul, falls to {min}",
+                field.name()
+            ),
+            Self::Geometry(GeometryError::Count) => write!(f, "too many actuators"),
+            Self::Geometry(GeometryError::NonFinite(i)) => {
+                write!(f, "actuator {}: phi_deg/z_mm not finite", i + 1)
+            }
+            Self::RankDeficient => write!(
+                f,
+                "the actuators' angles and offsets cannot resist every force and torque (H has rank < 4)"
+            ),
+        }
+    }
+}
+
+impl<T: Real> Actuator<T> {
+    fn validate(&self, actuator: usize) -> Result<(), CalibrationError> {
+        let value = |field| CalibrationError::Value { actuator, field };
+        let [lo, hi] = self.volume_range_ul;
+        if !(self.ambient_kpa.is_finite() && self.ambient_kpa > T::zero()) {
+            return Err(value(Field::Ambient));
+        }
+        let ordered = T::zero() <= lo && lo <= hi && hi <= self.max_volume_ul;
+        if !(ordered && self.max_volume_ul.is_finite() && self.max_volume_ul > T::zero()) {
+            return Err(value(Field::VolumeRange));
+        }
+        if !(self.noise_floor_mn.is_finite() && self.noise_floor_mn >= T::zero()) {
+            return Err(value(Field::NoiseFloor));
+        }
+        let curves = [
+            (Field::InternalPressure, &self.p_int_gauge_kpa),
+            (Field::Transmission, &self.transmission_mn_per_kpa),
+            (Field::Stiffness, &self.stiffness_n_per_mm),
+        ];
+        for (field, curve) in curves {
+            curve.validate().map_err(|error| CalibrationError::Curve {
+                actuator,
+                field,
+                error,
+            })?;
+        }
+        for (field, curve) in &curves[1..] {
+            let (min, _) = curve.range_over(lo, hi);
+            if !(min > T::zero()) {
+                return Err(CalibrationError::NotPositive {
+                    actuator,
+                    field: *field,
+                    min: min.to_f64(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<T: Real> Calibration<T> {
+    /// Checks everything the estimate step relies on, and builds `H`.
+    pub fn validate(&self) -> Result<Geometry<T>, CalibrationError> {
+        if self.version != CALIBRATION_VERSION {
+            return Err(CalibrationError::Version(self.version));
+        }
+        if self.actuators.is_empty() {
+            return Err(CalibrationError::NoActuators);
+        }
+        let [pmin, pmax] = self.sensor_range_kpa;
+        if !(pmin.is_finite() && pmax.is_finite() && pmin < pmax) {
+            return Err(CalibrationError::SensorRange);
+        }
+        for (i, a) in self.actuators.iter().enumerate() {
+            a.validate(i + 1)?;
+        }
+        let phi: Vec<T, MAX_ACTUATORS> = self.actuators.iter().map(|a| a.phi_deg).collect();
+        let z: Vec<T, MAX_ACTUATORS> = self.actuators.iter().map(|a| a.z_mm).collect();
+        let geometry = Geometry::new(&phi, &z).map_err(CalibrationError::Geometry)?;
+        let probe = nalgebra::Vector4::zeros();
+        if geometry.min_norm_forces(&probe).is_none() {
+            return Err(CalibrationError::RankDeficient);
+        }
+        Ok(geometry)
+    }
+
+    /// Converts to another scalar type (the device keeps `f32`).
+    pub fn cast<U: Real>(&self) -> Calibration<U> {
+        let c = |x: T| U::of(x.to_f64());
+        Calibration {
+            version: self.version,
+            id: self.id,
+            sensor_range_kpa: self.sensor_range_kpa.map(c),
+            actuators: self
+                .actuators
+                .iter()
+                .map(|a| Actuator {
+                    phi_deg: c(a.phi_deg),
+                    z_mm: c(a.z_mm),
+                    ambient_kpa: c(a.ambient_kpa),
+                    max_volume_ul: c(a.max_volume_ul),
+                    volume_range_ul: a.volume_range_ul.map(c),
+                    noise_floor_mn: c(a.noise_floor_mn),
+                    p_int_gauge_kpa: a.p_int_gauge_kpa.cast(),
+                    transmission_mn_per_kpa: a.transmission_mn_per_kpa.cast(),
+                    stiffness_n_per_mm: a.stiffness_n_per_mm.cast(),
+                })
+                .collect(),
+        }
+    }
+}

@@ -1,0 +1,355 @@
+//! The estimate step (paper eqs. 4–10 and INTERFACES.md §2): from each
+//! actuator's volume and pressure to contact, forces, wrench, deflection,
+//! needle-tip deflection and the alarm. Allocation-free and panic-free on
+//! any input; whatever cannot be trusted is flagged and raises the alarm.
+
+use bitflags::bitflags;
+use nalgebra::Vector4;
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    MAX_ACTUATORS, Real,
+    calibration::{Calibration, CalibrationError},
+    geometry::Geometry,
+    ldlt::Ldlt4,
+};
+
+bitflags! {
+    /// Why an estimate cannot be trusted. Any flag raises the alarm.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+    pub struct Status: u16 {
+        /// A volume or pressure is missing, not finite, or outside the sensor's range.
+        const SENSOR_FAULT = 1 << 0;
+        /// A volume is outside the range where `a` and `k` were characterised.
+        const VOLUME_OUT_OF_RANGE = 1 << 1;
+        /// `K` is not positive definite or too ill-conditioned to invert.
+        const ILL_CONDITIONED = 1 << 2;
+        /// A result came out non-finite although every input was valid.
+        const NUMERIC_FAULT = 1 << 3;
+    }
+}
+
+impl Status {
+    /// Each flag with its name in estimate files (`status` column).
+    pub const NAMES: [(Status, &'static str); 4] = [
+        (Status::SENSOR_FAULT, "sensor_fault"),
+        (Status::VOLUME_OUT_OF_RANGE, "volume_out_of_range"),
+        (Status::ILL_CONDITIONED, "ill_conditioned"),
+        (Status::NUMERIC_FAULT, "numeric_fault"),
+    ];
+}
+
+/// Settings of the estimate that are not properties of the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
+pub struct Settings<T: Real> {
+    /// Contact threshold for every actuator (mN); `None` uses each
+    /// actuator's calibrated noise floor. `Some(0)` is the paper's rule.
+    pub contact_threshold_mn: Option<T>,
+    /// Needle tip's distance beyond the robot's centre (mm).
+    pub lever_mm: T,
+    /// Tip deflection above this is unsafe (mm).
+    pub admissible_radius_mm: T,
+    /// Largest acceptable condition bound of the scaled `K` (see [`Ldlt4::condition_bound`]).
+    pub max_condition: T,
+}
+
+/// The default lever: the robot in the middle of a 25 mm ear canal.
+pub const DEFAULT_LEVER_MM: f64 = 12.5;
+/// The default admissible radius on the eardrum.
+pub const DEFAULT_ADMISSIBLE_RADIUS_MM: f64 = 1.45;
+/// The default condition bound: in `f32` this keeps about three significant
+/// digits in `u`; the paper's robot sits near 16 (the bound's minimum).
+pub const DEFAULT_MAX_CONDITION: f64 = 1e4;
+
+impl<T: Real> Default for Settings<T> {
+    fn default() -> Self {
+        Self {
+            contact_threshold_mn: None,
+            lever_mm: T::of(DEFAULT_LEVER_MM),
+            admissible_radius_mm: T::of(DEFAULT_ADMISSIBLE_RADIUS_MM),
+            max_condition: T::of(DEFAULT_MAX_CONDITION),
+        }
+    }
+}
+
+/// Why settings were refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SettingsError {
+    /// The contact threshold is not finite or negative.
+    Threshold,
+    /// The lever is not finite or negative.
+    Lever,
+    /// The admissible radius is not finite and positive.
+    Radius,
+    /// The condition bound is not finite or below 16, its least possible value.
+    Condition,
+}
+
+impl core::fmt::Display for SettingsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::Threshold => "contact threshold must be a finite number ≥ 0 mN",
+            Self::Lever => "lever must be a finite number ≥ 0 mm",
+            Self::Radius => "admissible radius must be a finite number > 0 mm",
+            Self::Condition => "condition bound must be a finite number ≥ 16",
+        })
+    }
+}
+
+impl<T: Real> Settings<T> {
+    /// Checks that every setting is usable.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let finite_nonneg = |x: T| x.is_finite() && x >= T::zero();
+        if let Some(t) = self.contact_threshold_mn
+            && !finite_nonneg(t)
+        {
+            return Err(SettingsError::Threshold);
+        }
+        if !finite_nonneg(self.lever_mm) {
+            return Err(SettingsError::Lever);
+        }
+        if !(self.admissible_radius_mm.is_finite() && self.admissible_radius_mm > T::zero()) {
+            return Err(SettingsError::Radius);
+        }
+        if !(self.max_condition.is_finite() && self.max_condition >= T::of(16.0)) {
+            return Err(SettingsError::Condition);
+        }
+        Ok(())
+    }
+}
+
+/// One sample of the rig: per actuator (first `n` entries) volume and
+/// absolute pressure. NaN marks a missing reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reading<T: Real> {
+    /// Fluid volume (µL).
+    pub volumes_ul: [T; MAX_ACTUATORS],
+    /// Absolute pressure (kPa).
+    pub pressures_kpa: [T; MAX_ACTUATORS],
+}
+
+impl<T: Real> Default for Reading<T> {
+    fn default() -> Self {
+        Self {
+            volumes_ul: [T::nan(); MAX_ACTUATORS],
+            pressures_kpa: [T::nan(); MAX_ACTUATORS],
+        }
+    }
+}
+
+/// The wrench on the robot's centre.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
+pub struct Wrench<T: Real> {
+    /// Force along x (mN).
+    pub fx_mn: T,
+    /// Force along y (mN).
+    pub fy_mn: T,
+    /// Torque about x (N·mm).
+    pub tx_nmm: T,
+    /// Torque about y (N·mm).
+    pub ty_nmm: T,
+}
+
+/// The robot's deflection.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
+pub struct Deflection<T: Real> {
+    /// Translation along x (mm).
+    pub dx_mm: T,
+    /// Translation along y (mm).
+    pub dy_mm: T,
+    /// Rotation about x (rad).
+    pub thx_rad: T,
+    /// Rotation about y (rad).
+    pub thy_rad: T,
+}
+
+/// What one step infers. NaN marks a value that could not be computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate<T: Real> {
+    /// Bit `i` set: actuator `i + 1` is in contact.
+    pub contact: u8,
+    /// Actuator forces (mN), first `n` entries; NaN where the reading was bad.
+    pub forces_mn: [T; MAX_ACTUATORS],
+    /// `w = H f` (eq. 5).
+    pub wrench: Wrench<T>,
+    /// `u = K⁻¹ w` (eq. 9).
+    pub deflection: Deflection<T>,
+    /// Needle-tip deflection at the target (mm).
+    pub tip_mm: T,
+    /// Unsafe tip deflection, or anything flagged in `status`.
+    pub alarm: bool,
+    /// Why the estimate cannot be trusted; empty when it can.
+    pub status: Status,
+}
+
+/// A validated calibration, ready to estimate.
+#[derive(Debug, Clone)]
+pub struct Estimator<T: Real> {
+    calibration: Calibration<T>,
+    geometry: Geometry<T>,
+    ambient_kpa: [T; MAX_ACTUATORS],
+}
+
+impl<T: Real> Estimator<T> {
+    /// Validates `calibration`; only a valid one can estimate.
+    pub fn new(calibration: Calibration<T>) -> Result<Self, CalibrationError> {
+        let geometry = calibration.validate()?;
+        let mut ambient_kpa = [T::nan(); MAX_ACTUATORS];
+        for (slot, a) in ambient_kpa.iter_mut().zip(&calibration.actuators) {
+            *slot = a.ambient_kpa;
+        }
+        Ok(Self {
+            calibration,
+            geometry,
+            ambient_kpa,
+        })
+    }
+
+    /// The calibration in use.
+    pub fn calibration(&self) -> &Calibration<T> {
+        &self.calibration
+    }
+
+    /// The actuation matrix.
+    pub fn geometry(&self) -> &Geometry<T> {
+        &self.geometry
+    }
+
+    /// Number of actuators.
+    pub fn len(&self) -> usize {
+        self.geometry.len()
+    }
+
+    /// Always false: a valid calibration has actuators.
+    pub fn is_empty(&self) -> bool {
+        self.geometry.is_empty()
+    }
+
+    /// The ambient pressure per sensor in use (kPa).
+    pub fn ambient_kpa(&self) -> &[T] {
+        self.ambient_kpa.get(..self.len()).unwrap_or(&[])
+    }
+
+    /// Replaces the ambient pressures (see [`crate::zeroing`]); non-finite
+    /// entries keep the calibration's value.
+    pub fn set_ambient_kpa(&mut self, ambient_kpa: &[T]) {
+        for ((slot, &new), a) in self
+            .ambient_kpa
+            .iter_mut()
+            .zip(ambient_kpa)
+            .zip(&self.calibration.actuators)
+        {
+            *slot = if new.is_finite() { new } else { a.ambient_kpa };
+        }
+    }
+
+    /// One estimate (INTERFACES.md §2).
+    pub fn step(&self, settings: &Settings<T>, reading: &Reading<T>) -> Estimate<T> {
+        let nan = T::nan();
+        let mut status = Status::empty();
+        let mut contact = 0u8;
+        let mut forces_mn = [nan; MAX_ACTUATORS];
+        let mut stiffness = [nan; MAX_ACTUATORS];
+        let [pmin, pmax] = self.calibration.sensor_range_kpa;
+        let inputs = reading.volumes_ul.iter().zip(&reading.pressures_kpa);
+        let slots = forces_mn.iter_mut().zip(stiffness.iter_mut());
+        for (i, ((a, ((&v, &p), (force, k))), &ambient)) in self
+            .calibration
+            .actuators
+            .iter()
+            .zip(inputs.zip(slots))
+            .zip(&self.ambient_kpa)
+            .enumerate()
+        {
+            if !(v.is_finite() && p.is_finite() && p >= pmin && p <= pmax) {
+                status |= Status::SENSOR_FAULT;
+                continue;
+            }
+            let [lo, hi] = a.volume_range_ul;
+            if !(v >= lo && v <= hi) {
+                status |= Status::VOLUME_OUT_OF_RANGE;
+            }
+            // eq. 4 and the force transmission
+            let p_ext = p - ambient - a.p_int_gauge_kpa.eval(v);
+            let f_raw = a.transmission_mn_per_kpa.eval(v) * p_ext;
+            // eq. 10, with the noise floor as the default threshold
+            let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);
+            if f_raw > threshold {
+                contact |= 1 << i;
+                *force = f_raw;
+            } else {
+                *force = T::zero();
+            }
+            *k = a.stiffness_n_per_mm.eval(v);
+        }
+        let n = self.len();
+        let mut estimate = Estimate {
+            contact,
+            forces_mn,
+            wrench: Wrench {
+                fx_mn: nan,
+                fy_mn: nan,
+                tx_nmm: nan,
+                ty_nmm: nan,
+            },
+            deflection: Deflection {
+                dx_mm: nan,
+                dy_mm: nan,
+                thx_rad: nan,
+                thy_rad: nan,
+            },
+            tip_mm: nan,
+            alarm: true,
+            status,
+        };
+        if status.contains(Status::SENSOR_FAULT) {
+            return estimate;
+        }
+        let milli = T::of(1e-3);
+        // eq. 5, in mN and mN·mm
+        let w = self.geometry.wrench(forces_mn.get(..n).unwrap_or(&[]));
+        estimate.wrench = Wrench {
+            fx_mn: w[0],
+            fy_mn: w[1],
+            tx_nmm: w[2] * milli,
+            ty_nmm: w[3] * milli,
+        };
+        // eqs. 8–9, in N, N·mm, mm and rad
+        let k_task = self.geometry.stiffness(stiffness.get(..n).unwrap_or(&[]));
+        let solved = Ldlt4::factor(&k_task)
+            .filter(|ldlt| !(ldlt.condition_bound(&k_task) > settings.max_condition));
+        match solved {
+            Some(ldlt) => {
+                let u = ldlt.solve(&(w * milli));
+                estimate.deflection = Deflection {
+                    dx_mm: u[0],
+                    dy_mm: u[1],
+                    thx_rad: u[2],
+                    thy_rad: u[3],
+                };
+                estimate.tip_mm = tip_mm(&u, settings.lever_mm);
+            }
+            None => status |= Status::ILL_CONDITIONED,
+        }
+        let forces = forces_mn.get(..n).unwrap_or(&[]);
+        let finite = forces.iter().chain(w.iter()).all(|x| x.is_finite());
+        let solved_finite = status.contains(Status::ILL_CONDITIONED) || estimate.tip_mm.is_finite();
+        if !(finite && solved_finite) {
+            status |= Status::NUMERIC_FAULT;
+        }
+        estimate.status = status;
+        estimate.alarm = !status.is_empty() || !(estimate.tip_mm <= settings.admissible_radius_mm);
+        estimate
+    }
+}
+
+/// Needle-tip deflection at the target, a lever `L` beyond the centre,
+/// small-angle: `‖(dx + L·θy, dy − L·θx)‖`.
+pub fn tip_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> T {
+    let x = u[0] + lever_mm * u[3];
+    let y = u[1] - lever_mm * u[2];
+    (x * x + y * y).sqrt()
+}

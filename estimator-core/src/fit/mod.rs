@@ -1,0 +1,370 @@
+//! Building a calibration from characterisation recordings
+//! (INTERFACES.md §3.1–3.2).
+//!
+//! Per actuator:
+//! - `P_int(V)`: a least-squares cubic spline through the free-inflation
+//!   sweeps. The number of segments is chosen by cross-validation across
+//!   sweeps (fit on one half, score on the other): the fewest segments whose
+//!   held-out error is within one standard error of the best. One segment is
+//!   the paper's cubic polynomial, so the paper's model is always a candidate.
+//! - `a` and `k` at each loading level: slopes of force against pressure and
+//!   against compression (least squares with intercept, so that a small bias
+//!   of `P_int` at that level does not tilt the slope).
+//! - `a(V)`, `k(V)` across levels: shape-preserving interpolation (PCHIP),
+//!   held constant beyond the outer levels rather than extrapolated.
+//! - the contact noise floor: the 99th percentile of the free-inflation
+//!   residuals (noise and hysteresis), times the largest `a` in range: the
+//!   force that a free membrane reads at the 99th percentile.
+//!
+//! Fitting streams over the samples; it allocates nothing.
+
+mod line;
+mod spline;
+
+pub use line::LineFit;
+pub use spline::{Spline, SplineFit};
+
+use heapless::Vec;
+
+use crate::{calibration::Actuator, curve::Curve};
+
+/// Segment counts tried for `P_int`; 1 is the paper's cubic.
+pub const SEGMENT_CANDIDATES: [usize; 8] = [1, 2, 3, 4, 6, 8, 12, 16];
+/// The residual quantile that sets the contact noise floor.
+pub const NOISE_QUANTILE: f64 = 0.99;
+/// Most loading levels per actuator.
+pub const MAX_LEVELS: usize = 16;
+/// Samples whose volumes differ by less than this share of the largest
+/// volume belong to one loading level.
+const LEVEL_TOLERANCE: f64 = 0.005;
+/// A sweep starts at or below this share of the largest volume.
+const SWEEP_LOW: f64 = 0.01;
+/// …and must rise above this share before the next one can start.
+const SWEEP_HIGH: f64 = 0.5;
+/// Bins of the residual histogram behind the noise quantile.
+const HISTOGRAM_BINS: usize = 4096;
+
+/// One free-inflation sample of one actuator (§3.1), in time order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InflationSample {
+    /// Fluid volume (µL).
+    pub volume_ul: f64,
+    /// Absolute pressure (kPa).
+    pub pressure_kpa: f64,
+}
+
+/// One loading sample of one actuator (§3.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadingSample {
+    /// Fixed fluid volume of this level (µL).
+    pub volume_ul: f64,
+    /// Absolute pressure (kPa).
+    pub pressure_kpa: f64,
+    /// Reference force, compressive positive (mN).
+    pub force_mn: f64,
+    /// Compression from first contact (mm).
+    pub compression_mm: f64,
+}
+
+/// Why an actuator could not be fitted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FitError {
+    /// Too few free-inflation samples, or none above zero volume.
+    NoInflation,
+    /// A sample that is not finite (index within this actuator's samples).
+    NonFinite(usize),
+    /// No loading samples.
+    NoLoading,
+    /// More distinct loading volumes than [`MAX_LEVELS`].
+    TooManyLevels,
+    /// A loading level without spread in pressure or compression.
+    DegenerateLevel {
+        /// The level's volume (µL).
+        volume_ul: f64,
+    },
+    /// A level whose force falls as pressure or compression rises.
+    NonPositive {
+        /// The level's volume (µL).
+        volume_ul: f64,
+        /// `a` (mN/kPa) or `k` (N/mm) as fitted.
+        slope: f64,
+    },
+    /// The normal equations of `P_int` could not be solved.
+    Singular,
+}
+
+impl core::fmt::Display for FitError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NoInflation => write!(f, "no free-inflation samples above zero volume"),
+            Self::NonFinite(i) => write!(f, "sample {} is not a finite number", i + 1),
+            Self::NoLoading => write!(f, "no loading samples"),
+            Self::TooManyLevels => write!(f, "more than {MAX_LEVELS} loading volumes"),
+            Self::DegenerateLevel { volume_ul } => write!(
+                f,
+                "loading level at {volume_ul} µL has no spread in pressure or compression"
+            ),
+            Self::NonPositive { volume_ul, slope } => write!(
+                f,
+                "loading level at {volume_ul} µL: force falls as the actuator is pressed (slope {slope:.4})"
+            ),
+            Self::Singular => write!(f, "the free-inflation fit is singular"),
+        }
+    }
+}
+
+/// What a fit found, for the report and the tests.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitReport {
+    /// Sweeps found in the free-inflation data.
+    pub sweeps: usize,
+    /// Per candidate segment count: held-out RMS error (kPa).
+    pub cross_validation: Vec<(usize, f64), { SEGMENT_CANDIDATES.len() }>,
+    /// Segments chosen for `P_int`.
+    pub segments: usize,
+    /// Per loading level: volume (µL), `a` (mN/kPa), `k` (N/mm).
+    pub levels: Vec<(f64, f64, f64), MAX_LEVELS>,
+    /// 99th percentile of |free-inflation residual| (kPa).
+    pub residual_q99_kpa: f64,
+}
+
+/// Fits one actuator at angle `phi_deg` and offset `z_mm`.
+pub fn fit_actuator(
+    phi_deg: f64,
+    z_mm: f64,
+    inflation: &[InflationSample],
+    loading: &[LoadingSample],
+) -> Result<(Actuator<f64>, FitReport), FitError> {
+    for (i, s) in inflation.iter().enumerate() {
+        if !(s.volume_ul.is_finite() && s.pressure_kpa.is_finite()) {
+            return Err(FitError::NonFinite(i));
+        }
+    }
+    let max_volume_ul = inflation.iter().map(|s| s.volume_ul).fold(0.0, f64::max);
+    if inflation.len() < 8 || !(max_volume_ul > 0.0) {
+        return Err(FitError::NoInflation);
+    }
+    let (spline, sweeps, cross_validation) = fit_internal_pressure(inflation, max_volume_ul)?;
+
+    let zero = SWEEP_LOW * max_volume_ul;
+    let (rest_sum, rest_n) = inflation
+        .iter()
+        .filter(|s| s.volume_ul <= zero)
+        .fold((0.0, 0.0), |(sum, n), s| (sum + s.pressure_kpa, n + 1.0));
+    let ambient_kpa = if rest_n > 0.0 {
+        rest_sum / rest_n
+    } else {
+        spline.eval(0.0).0
+    };
+    let p_int_gauge_kpa = spline.to_curve(-ambient_kpa);
+    let residual_q99_kpa = quantile_abs(
+        inflation
+            .iter()
+            .map(|s| s.pressure_kpa - spline.eval(s.volume_ul).0),
+        NOISE_QUANTILE,
+    );
+
+    let levels = fit_levels(loading, &p_int_gauge_kpa, max_volume_ul)?;
+    let xs: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.0).collect();
+    let a: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.1).collect();
+    let k: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.2).collect();
+    let transmission = Curve::pchip(&xs, &a).map_err(|_| FitError::TooManyLevels)?;
+    let stiffness = Curve::pchip(&xs, &k).map_err(|_| FitError::TooManyLevels)?;
+    let lo = xs.first().copied().unwrap_or(0.0);
+    let hi = xs.last().copied().unwrap_or(0.0);
+    let (_, a_max) = transmission.range_over(lo, hi);
+
+    let actuator = Actuator {
+        phi_deg,
+        z_mm,
+        ambient_kpa,
+        max_volume_ul: max_volume_ul.max(hi),
+        volume_range_ul: [lo, hi],
+        noise_floor_mn: residual_q99_kpa * a_max,
+        p_int_gauge_kpa,
+        transmission_mn_per_kpa: transmission,
+        stiffness_n_per_mm: stiffness,
+    };
+    let report = FitReport {
+        sweeps,
+        cross_validation,
+        segments: spline.segments(),
+        levels,
+        residual_q99_kpa,
+    };
+    Ok((actuator, report))
+}
+
+type CrossValidation = Vec<(usize, f64), { SEGMENT_CANDIDATES.len() }>;
+
+/// `P_int` with its segment count chosen by two-fold cross-validation.
+fn fit_internal_pressure(
+    inflation: &[InflationSample],
+    max_volume_ul: f64,
+) -> Result<(Spline, usize, CrossValidation), FitError> {
+    let (folds, sweeps) = folds(inflation, max_volume_ul);
+    let fold_of = |i: usize| folds(i);
+    let mut scores: Vec<(usize, f64, f64), { SEGMENT_CANDIDATES.len() }> = Vec::new();
+    for &segments in &SEGMENT_CANDIDATES {
+        let new = || SplineFit::new(segments, 0.0, max_volume_ul).ok_or(FitError::NoInflation);
+        let mut fits = [new()?, new()?];
+        for (i, s) in inflation.iter().enumerate() {
+            if let Some(fit) = fits.get_mut(fold_of(i)) {
+                fit.add(s.volume_ul, s.pressure_kpa);
+            }
+        }
+        let trained = [fits[0].solve(), fits[1].solve()];
+        // Held-out squared errors: mean and standard error.
+        let (mut n, mut sum, mut sum_sq) = (0.0, 0.0, 0.0);
+        for (i, s) in inflation.iter().enumerate() {
+            let other = 1 - fold_of(i);
+            if let Some(Some(spline)) = trained.get(other) {
+                let e = s.pressure_kpa - spline.eval(s.volume_ul).0;
+                n += 1.0;
+                sum += e * e;
+                sum_sq += e * e * e * e;
+            }
+        }
+        if n >= 2.0 {
+            let mse = sum / n;
+            let se = libm::sqrt((sum_sq / n - mse * mse).max(0.0) / n);
+            let _ = scores.push((segments, mse, se));
+        }
+    }
+    let best = scores
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .copied()
+        .ok_or(FitError::Singular)?;
+    let (segments, _, _) = scores
+        .iter()
+        .find(|s| s.1 <= best.1 + best.2)
+        .copied()
+        .unwrap_or(best);
+    let mut fit = SplineFit::new(segments, 0.0, max_volume_ul).ok_or(FitError::NoInflation)?;
+    for s in inflation {
+        fit.add(s.volume_ul, s.pressure_kpa);
+    }
+    let spline = fit.solve().ok_or(FitError::Singular)?;
+    let cv = scores.iter().map(|s| (s.0, libm::sqrt(s.1))).collect();
+    Ok((spline, sweeps, cv))
+}
+
+/// Assigns each sample to fold 0 or 1: alternate sweeps when there are two
+/// or more, else alternate eighths of the recording.
+fn folds(inflation: &[InflationSample], max_volume_ul: f64) -> (impl Fn(usize) -> usize, usize) {
+    // Sweep k starts where the volume is back at zero after passing half
+    // of the maximum; the first sample starts sweep 0.
+    let mut starts: Vec<usize, 64> = Vec::new();
+    let _ = starts.push(0);
+    let mut risen = false;
+    for (i, s) in inflation.iter().enumerate() {
+        if s.volume_ul > SWEEP_HIGH * max_volume_ul {
+            risen = true;
+        } else if risen && s.volume_ul <= SWEEP_LOW * max_volume_ul {
+            risen = false;
+            if starts.push(i).is_err() {
+                break;
+            }
+        }
+    }
+    // A sweep must contain its rise: drop a trailing start with no rise after it.
+    let sweeps = if risen {
+        starts.len()
+    } else {
+        starts.len().max(2) - 1
+    };
+    let len = inflation.len();
+    let fold = move |i: usize| {
+        if sweeps >= 2 {
+            let k = starts
+                .iter()
+                .take_while(|&&s| s <= i)
+                .count()
+                .saturating_sub(1);
+            k.min(sweeps - 1) % 2
+        } else {
+            (i * 8 / len.max(1)) % 2
+        }
+    };
+    (fold, sweeps)
+}
+
+/// Per loading level: its mean volume, `a` and `k`, sorted by volume.
+fn fit_levels(
+    loading: &[LoadingSample],
+    p_int_gauge_kpa: &Curve<f64>,
+    max_volume_ul: f64,
+) -> Result<Vec<(f64, f64, f64), MAX_LEVELS>, FitError> {
+    if loading.is_empty() {
+        return Err(FitError::NoLoading);
+    }
+    // (first volume, volume sum, a fit, k fit)
+    let mut groups: Vec<(f64, f64, LineFit, LineFit), MAX_LEVELS> = Vec::new();
+    let tol = LEVEL_TOLERANCE * max_volume_ul;
+    for (i, s) in loading.iter().enumerate() {
+        let values = [s.volume_ul, s.pressure_kpa, s.force_mn, s.compression_mm];
+        if !values.iter().all(|x| x.is_finite()) {
+            return Err(FitError::NonFinite(i));
+        }
+        let index = match groups.iter().position(|g| (g.0 - s.volume_ul).abs() <= tol) {
+            Some(index) => index,
+            None => {
+                let new = (s.volume_ul, 0.0, LineFit::default(), LineFit::default());
+                groups.push(new).map_err(|_| FitError::TooManyLevels)?;
+                groups.len() - 1
+            }
+        };
+        if let Some(g) = groups.get_mut(index) {
+            g.1 += s.volume_ul;
+            // Against the pressure above P_int, so the intercept is a bias of P_int.
+            let p_ext = s.pressure_kpa - p_int_gauge_kpa.eval(s.volume_ul);
+            g.2.add(p_ext, s.force_mn);
+            g.3.add(s.compression_mm, s.force_mn * 1e-3);
+        }
+    }
+    let mut levels: Vec<(f64, f64, f64), MAX_LEVELS> = Vec::new();
+    for (_, sum, a_fit, k_fit) in &groups {
+        let volume_ul = sum / a_fit.count() as f64;
+        let (Some(a), Some(k)) = (a_fit.slope(), k_fit.slope()) else {
+            return Err(FitError::DegenerateLevel { volume_ul });
+        };
+        for slope in [a, k] {
+            if !(slope > 0.0) {
+                return Err(FitError::NonPositive { volume_ul, slope });
+            }
+        }
+        let _ = levels.push((volume_ul, a, k));
+    }
+    levels.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+    Ok(levels)
+}
+
+/// The `q` quantile of `|x|` by a fixed histogram: two passes, no buffer,
+/// resolution of 1/4096 of the largest value.
+fn quantile_abs<I: Iterator<Item = f64> + Clone>(values: I, q: f64) -> f64 {
+    let max = values.clone().map(f64::abs).fold(0.0, f64::max);
+    if !(max > 0.0) {
+        return 0.0;
+    }
+    let mut bins = [0u32; HISTOGRAM_BINS];
+    let mut n = 0u64;
+    for x in values {
+        let i = ((x.abs() / max) * HISTOGRAM_BINS as f64) as usize;
+        if let Some(b) = bins.get_mut(i.min(HISTOGRAM_BINS - 1)) {
+            *b += 1;
+        }
+        n += 1;
+    }
+    let target = q * n as f64;
+    let mut seen = 0.0;
+    for (i, &count) in bins.iter().enumerate() {
+        let next = seen + f64::from(count);
+        if next >= target && count > 0 {
+            let within = (target - seen) / f64::from(count);
+            return max * (i as f64 + within) / HISTOGRAM_BINS as f64;
+        }
+        seen = next;
+    }
+    max
+}

@@ -1,0 +1,39 @@
+//! Intrinsic force sensing for fluid-driven soft robots (Lindenroth et al.,
+//! RA-L 2022): from each actuator's fluid volume and pressure to contact,
+//! contact force, the wrench on the robot, its deflection and the needle-tip
+//! deflection, with an alarm when the tip could leave the safe target.
+//!
+//! `no_std` and allocation-free: the Teensy runs this crate and the host runs
+//! the very same code. The equations are fixed by `INTERFACES.md` §2; every
+//! one of them lives here once.
+//!
+//! - [`geometry`]: the actuation matrix `H` from each actuator's angle and offset.
+//! - [`curve`]: the functions of volume the calibration is made of.
+//! - [`calibration`]: the per-actuator model and its validation.
+//! - [`estimate`]: the step, its status flags and settings.
+//! - [`zeroing`]: ambient pressure from a recording's zero-volume start.
+//! - [`fit`]: building a calibration from characterisation sweeps (host side).
+#![no_std]
+#![deny(missing_docs)]
+// `!(x > 0)` is how a check fails for NaN too; `x <= 0` would let NaN pass.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod calibration;
+pub mod curve;
+pub mod estimate;
+pub mod fit;
+pub mod geometry;
+mod ldlt;
+mod real;
+pub mod zeroing;
+
+pub use calibration::{Actuator, Calibration, CalibrationError};
+pub use curve::Curve;
+pub use estimate::{Deflection, Estimate, Estimator, Reading, Settings, Status, Wrench, tip_mm};
+pub use geometry::Geometry;
+pub use ldlt::Ldlt4;
+pub use real::Real;
+
+/// Most actuators a robot may have (contact bits travel in a `u8`).
+pub const MAX_ACTUATORS: usize = 8;
+const _: () = assert!(MAX_ACTUATORS <= 8);

@@ -1,0 +1,190 @@
+//! `otosense calibrate`: characterisation recordings in (§3.1–3.2), a
+//! calibration file out.
+
+use std::{collections::BTreeMap, path::Path, time::Instant};
+
+use estimator_core::{
+    Calibration, Estimator, MAX_ACTUATORS,
+    calibration::{CALIBRATION_VERSION, MPRLS0025PA_RANGE_KPA},
+    fit::{FitReport, InflationSample, LoadingSample, fit_actuator},
+    geometry::{PAPER_PHI_DEG, PAPER_Z_MM},
+};
+use serde::Deserialize;
+
+use crate::{
+    calfile,
+    error::{Error, Result},
+    progress::Progress,
+    table::Table,
+};
+
+/// A robot's geometry file: `phi_deg = [...]`, `z_mm = [...]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GeometryFile {
+    phi_deg: Vec<f64>,
+    z_mm: Vec<f64>,
+}
+
+/// Reads `--geometry`, or gives the paper's robot.
+fn geometry(path: Option<&Path>, n: usize, inflation: &Path) -> Result<(Vec<f64>, Vec<f64>)> {
+    let Some(path) = path else {
+        if n != PAPER_PHI_DEG.len() {
+            let message = format!(
+                "{n} actuators, but the default geometry (the paper's robot) has 6: give --geometry"
+            );
+            return Err(Error::input(inflation, None, None, message));
+        }
+        return Ok((PAPER_PHI_DEG.to_vec(), PAPER_Z_MM.to_vec()));
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let g: GeometryFile = toml::from_str(&text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].matches('\n').count() as u64 + 1);
+        Error::input(
+            path,
+            line,
+            None,
+            format!("not a geometry file: {}", e.message()),
+        )
+    })?;
+    if g.phi_deg.len() != n || g.z_mm.len() != n {
+        let message = format!(
+            "phi_deg has {} and z_mm {} entries, the recordings have {n} actuators",
+            g.phi_deg.len(),
+            g.z_mm.len()
+        );
+        return Err(Error::input(path, None, None, message));
+    }
+    Ok((g.phi_deg, g.z_mm))
+}
+
+/// Reads a characterisation file's rows grouped by its `actuator` column.
+fn by_actuator<S>(
+    table: &Table,
+    columns: &[&str],
+    make: impl Fn(&[f64]) -> S,
+) -> Result<BTreeMap<usize, Vec<S>>> {
+    let actuator = table.header.require("actuator")?;
+    let fields: Vec<usize> = columns
+        .iter()
+        .map(|c| table.header.require(c))
+        .collect::<Result<_>>()?;
+    let mut groups: BTreeMap<usize, Vec<S>> = BTreeMap::new();
+    let mut values = vec![0.0; fields.len()];
+    for row in 0..table.rows.len() {
+        let id = table.number(row, actuator)?;
+        if !(id >= 1.0 && id <= MAX_ACTUATORS as f64 && id.fract() == 0.0) {
+            let line = table.rows.get(row).map(|r| r.0);
+            let message =
+                format!("actuator must be a whole number from 1 to {MAX_ACTUATORS}, is {id}");
+            return Err(Error::input(
+                &table.path,
+                line,
+                Some(actuator as u64 + 1),
+                message,
+            ));
+        }
+        for (v, &f) in values.iter_mut().zip(&fields) {
+            *v = table.number(row, f)?;
+        }
+        groups.entry(id as usize).or_default().push(make(&values));
+    }
+    Ok(groups)
+}
+
+/// Runs `calibrate`; returns the calibration and each actuator's fit report.
+pub fn run(
+    inflation: &Path,
+    loading: &Path,
+    geometry_path: Option<&Path>,
+    output: &Path,
+) -> Result<(Calibration<f64>, Vec<FitReport>)> {
+    let started = Instant::now();
+    let inflation_table = Table::read(inflation)?;
+    let loading_table = Table::read(loading)?;
+    let sweeps = by_actuator(&inflation_table, &["volume_ul", "pressure_kpa"], |v| {
+        InflationSample {
+            volume_ul: v[0],
+            pressure_kpa: v[1],
+        }
+    })?;
+    let loads = by_actuator(
+        &loading_table,
+        &["volume_ul", "pressure_kpa", "force_mn", "compression_mm"],
+        |v| LoadingSample {
+            volume_ul: v[0],
+            pressure_kpa: v[1],
+            force_mn: v[2],
+            compression_mm: v[3],
+        },
+    )?;
+    let n = sweeps.keys().max().copied().unwrap_or(0);
+    let (phi, z) = geometry(geometry_path, n, inflation)?;
+    let progress = Progress::new("calibrate", n as u64);
+    let mut calibration = Calibration {
+        version: CALIBRATION_VERSION,
+        id: 0,
+        sensor_range_kpa: MPRLS0025PA_RANGE_KPA,
+        actuators: heapless::Vec::new(),
+    };
+    let mut reports = Vec::new();
+    for i in 1..=n {
+        let missing = |path: &Path, what: &str| {
+            Error::input(
+                path,
+                None,
+                None,
+                format!("no {what} samples for actuator {i}"),
+            )
+        };
+        let sweep = sweeps
+            .get(&i)
+            .ok_or_else(|| missing(inflation, "free-inflation"))?;
+        let load = loads.get(&i).ok_or_else(|| missing(loading, "loading"))?;
+        let (actuator, report) = fit_actuator(phi[i - 1], z[i - 1], sweep, load).map_err(|e| {
+            Error::input(
+                inflation,
+                None,
+                None,
+                format!("actuator {i}: cannot fit: {e}"),
+            )
+        })?;
+        // n ≤ MAX_ACTUATORS: by_actuator refused larger numbers.
+        let _ = calibration.actuators.push(actuator);
+        reports.push(report);
+        progress.inc();
+    }
+    progress.finish();
+    if let Some(extra) = loads.keys().find(|&&k| k > n) {
+        let message = format!("actuator {extra} has loading but no free-inflation samples");
+        return Err(Error::input(loading, None, None, message));
+    }
+    calfile::assign_id(&mut calibration);
+    Estimator::new(calibration.clone()).map_err(|e| {
+        Error::input(
+            inflation,
+            None,
+            None,
+            format!("the fitted calibration is invalid: {e}"),
+        )
+    })?;
+    calfile::write(output, &calibration)?;
+    let floors: Vec<String> = calibration
+        .actuators
+        .iter()
+        .map(|a| format!("{:.0}", a.noise_floor_mn))
+        .collect();
+    let segments: Vec<String> = reports.iter().map(|r| r.segments.to_string()).collect();
+    eprintln!(
+        "calibrate: {n} actuators from {} + {} rows, P_int segments [{}], noise floor [{}] mN, id {:08x}, {:.2} s",
+        inflation_table.rows.len(),
+        loading_table.rows.len(),
+        segments.join(" "),
+        floors.join(" "),
+        calibration.id,
+        started.elapsed().as_secs_f64()
+    );
+    Ok((calibration, reports))
+}

@@ -1,0 +1,236 @@
+//! `otosense evaluate`: estimates against a trial's reference (INTERFACES.md §4).
+
+use std::{collections::BTreeMap, path::Path};
+
+use estimator_core::{Geometry, tip_mm};
+use nalgebra::Vector4;
+use serde::Serialize;
+
+use crate::{
+    error::{Error, Result},
+    table::Table,
+};
+
+/// Mean absolute error and its standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeanError {
+    /// Mean absolute error.
+    pub mae: f64,
+    /// Standard deviation of the absolute error.
+    pub sd: f64,
+    /// Samples compared.
+    #[serde(skip)]
+    pub n: usize,
+}
+
+/// The tip-deflection error, with its worst case.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TipError {
+    /// Mean absolute error (mm).
+    pub mae: f64,
+    /// Standard deviation of the absolute error (mm).
+    pub sd: f64,
+    /// Largest absolute error (mm).
+    pub max: f64,
+}
+
+/// Everything `evaluate` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// Per quantity present in the reference.
+    #[serde(flatten)]
+    pub quantities: BTreeMap<String, MeanError>,
+    /// Share of actuator samples whose contact state is right.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact_accuracy: Option<f64>,
+    /// Tip deflection error, where the reference has a deflection.
+    #[serde(rename = "tip_mm", skip_serializing_if = "Option::is_none")]
+    pub tip: Option<TipError>,
+    /// Actuator forces are eq. 6's split of the reference wrench.
+    #[serde(skip)]
+    pub forces_from_wrench: bool,
+    /// Rows compared.
+    #[serde(skip)]
+    pub rows: usize,
+}
+
+const TASK: [&str; 8] = [
+    "fx_mn", "fy_mn", "tx_nmm", "ty_nmm", "dx_mm", "dy_mm", "thx_deg", "thy_deg",
+];
+
+fn stats(errors: &[f64]) -> MeanError {
+    let n = errors.len();
+    let mae = errors.iter().sum::<f64>() / n.max(1) as f64;
+    let var = errors.iter().map(|e| (e - mae).powi(2)).sum::<f64>() / (n.max(2) - 1) as f64;
+    MeanError {
+        mae,
+        sd: var.sqrt(),
+        n,
+    }
+}
+
+/// Compares `estimates` with `reference` row by row; `geometry` splits a
+/// reference wrench into actuator forces when the reference has none.
+pub fn evaluate(
+    estimates: &Path,
+    reference: &Path,
+    geometry: &Geometry<f64>,
+) -> Result<Evaluation> {
+    let est = Table::read(estimates)?;
+    let refr = Table::read(reference)?;
+    if est.rows.len() != refr.rows.len() {
+        let message = format!(
+            "{} rows, but the reference {} has {}",
+            est.rows.len(),
+            reference.display(),
+            refr.rows.len()
+        );
+        return Err(Error::input(estimates, None, None, message));
+    }
+    let (et, rt) = (est.header.require("t_s")?, refr.header.require("t_s")?);
+    for row in 0..est.rows.len() {
+        let (a, b) = (est.number(row, et)?, refr.number(row, rt)?);
+        if (a - b).abs() > 1e-6 * a.abs().max(1.0) {
+            let line = est.rows.get(row).map(|r| r.0);
+            let message = format!("t_s {a} does not match the reference's {b} on the same row");
+            return Err(Error::input(estimates, line, Some(et as u64 + 1), message));
+        }
+    }
+    let rows = est.rows.len();
+    let column = |table: &Table, name: &str| -> Result<Option<Vec<Option<f64>>>> {
+        let Some(field) = table.header.find(name) else {
+            return Ok(None);
+        };
+        (0..rows)
+            .map(|r| table.cell(r, field))
+            .collect::<Result<_>>()
+            .map(Some)
+    };
+    let required = |name: &str| -> Result<Vec<Option<f64>>> {
+        column(&est, name)?.ok_or_else(|| {
+            Error::input(estimates, Some(1), None, format!("missing column '{name}'"))
+        })
+    };
+    let compare = |e: &[Option<f64>], r: &[Option<f64>]| {
+        let errors: Vec<f64> = e
+            .iter()
+            .zip(r)
+            .filter_map(|(e, r)| Some((e.as_ref()? - r.as_ref()?).abs()))
+            .collect();
+        stats(&errors)
+    };
+
+    let mut quantities = BTreeMap::new();
+    let n = geometry.len();
+    let mut reference_forces: Vec<Vec<Option<f64>>> = Vec::new();
+    let mut direct = true;
+    for i in 1..=n {
+        match column(&refr, &format!("f{i}_mn"))? {
+            Some(f) => reference_forces.push(f),
+            None => break,
+        }
+    }
+    if reference_forces.is_empty() {
+        let wrench: Option<Vec<_>> = TASK[..4]
+            .iter()
+            .map(|q| column(&refr, q))
+            .collect::<Result<_>>()?;
+        if let Some(w) = wrench {
+            direct = false;
+            reference_forces = vec![vec![None; rows]; n];
+            for r in 0..rows {
+                let cell = |q: usize, scale: f64| w[q][r].map(|x| x * scale);
+                let (Some(fx), Some(fy), Some(tx), Some(ty)) =
+                    (cell(0, 1.0), cell(1, 1.0), cell(2, 1e3), cell(3, 1e3))
+                else {
+                    continue;
+                };
+                if let Some(f) = geometry.min_norm_forces(&Vector4::new(fx, fy, tx, ty)) {
+                    for (col, fi) in reference_forces.iter_mut().zip(f) {
+                        col[r] = Some(fi);
+                    }
+                }
+            }
+        }
+    }
+    let (mut right, mut total) = (0usize, 0usize);
+    for (i, reference) in reference_forces.iter().enumerate() {
+        let name = format!("f{}_mn", i + 1);
+        let estimate = required(&name)?;
+        quantities.insert(name, compare(&estimate, reference));
+        if direct {
+            let contact = required(&format!("c{}", i + 1))?;
+            for (c, f) in contact.iter().zip(reference) {
+                if let (Some(c), Some(f)) = (c, f) {
+                    total += 1;
+                    right += usize::from((*c > 0.5) == (*f > 0.0));
+                }
+            }
+        }
+    }
+    for q in TASK {
+        if let Some(reference) = column(&refr, q)? {
+            quantities.insert(q.to_string(), compare(&required(q)?, &reference));
+        }
+    }
+    let deflection: Option<Vec<_>> = TASK[4..]
+        .iter()
+        .map(|q| column(&refr, q))
+        .collect::<Result<_>>()?;
+    let tip = match deflection {
+        Some(d) => {
+            let estimated = required("tip_mm")?;
+            let reference: Vec<Option<f64>> = (0..rows)
+                .map(|r| {
+                    let u = Vector4::new(
+                        d[0][r]?,
+                        d[1][r]?,
+                        d[2][r]?.to_radians(),
+                        d[3][r]?.to_radians(),
+                    );
+                    Some(tip_mm(&u, estimator_core::estimate::DEFAULT_LEVER_MM))
+                })
+                .collect();
+            let e = compare(&estimated, &reference);
+            let max = estimated
+                .iter()
+                .zip(&reference)
+                .filter_map(|(e, r)| Some((e.as_ref()? - r.as_ref()?).abs()))
+                .fold(0.0, f64::max);
+            Some(TipError {
+                mae: e.mae,
+                sd: e.sd,
+                max,
+            })
+        }
+        None => None,
+    };
+    Ok(Evaluation {
+        quantities,
+        contact_accuracy: (direct && total > 0).then(|| right as f64 / total as f64),
+        tip,
+        forces_from_wrench: !direct,
+        rows,
+    })
+}
+
+/// The human-readable table.
+pub fn render(e: &Evaluation) -> String {
+    let mut s = format!("{:<10} {:>12} {:>12} {:>8}\n", "quantity", "MAE", "SD", "n");
+    for (name, q) in &e.quantities {
+        s += &format!("{name:<10} {:>12.4} {:>12.4} {:>8}\n", q.mae, q.sd, q.n);
+    }
+    if let Some(t) = &e.tip {
+        s += &format!(
+            "{:<10} {:>12.4} {:>12.4}  max {:.4}\n",
+            "tip_mm", t.mae, t.sd, t.max
+        );
+    }
+    if let Some(a) = e.contact_accuracy {
+        s += &format!("contact accuracy {:.2} %\n", a * 100.0);
+    }
+    if e.forces_from_wrench {
+        s += "(actuator forces: the reference wrench split by eq. 6)\n";
+    }
+    s
+}

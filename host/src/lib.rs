@@ -1,0 +1,10 @@
+//! The `otosense` host tool: calibrate, estimate and evaluate offline, and
+//! (at the rig) monitor, log, upload and simulate. Every equation it uses is
+//! `estimator-core`'s; this crate reads, writes and drives.
+
+pub mod calfile;
+pub mod cmd;
+pub mod error;
+pub mod estimates;
+pub mod progress;
+pub mod table;

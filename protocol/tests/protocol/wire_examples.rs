@@ -1,0 +1,144 @@
+//! The bytes quoted in `docs/wire-format.md`, asserted, so that the page stays true.
+
+use protocol::heapless::Vec;
+use protocol::{
+    Deflection, DeviceMessage, EstimateFrame, HostMessage, LogLevel, PROTOCOL_VERSION, Wrench,
+    decode,
+};
+
+use crate::common::{device_messages, frame, host_messages};
+
+fn hex(bytes: &[u8]) -> String {
+    bytes
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect::<std::vec::Vec<_>>()
+        .join(" ")
+}
+
+fn postcard_bytes<T: serde::Serialize>(msg: &T) -> String {
+    let mut buf = [0u8; 256];
+    hex(postcard::to_slice(msg, &mut buf).unwrap())
+}
+
+/// A two-actuator frame: small enough to read byte by byte.
+fn small_estimate() -> DeviceMessage {
+    let two = |a: f32, b: f32| Vec::from_slice(&[a, b]).unwrap();
+    DeviceMessage::Estimate(EstimateFrame {
+        seq: 1,
+        t_us: 5_000,
+        volumes_ul: two(500.0, 250.0),
+        pressures_kpa: two(101.25, 102.5),
+        contact: 0b10,
+        forces_mn: two(0.0, 40.0),
+        wrench: Wrench {
+            fx_mn: 0.0,
+            fy_mn: 40.0,
+            tx_nmm: 0.0,
+            ty_nmm: 0.0,
+        },
+        deflection: Deflection {
+            dx_mm: 0.0,
+            dy_mm: 0.5,
+            thx_rad: 0.0,
+            thy_rad: 0.0,
+        },
+        tip_mm: 0.5,
+        alarm: false,
+        status: 0,
+        frames_dropped: 0,
+    })
+}
+
+#[test]
+fn ping_frame() {
+    let ping = HostMessage::Ping { nonce: 1 };
+    assert_eq!(postcard_bytes(&ping), "01 01");
+    // CRC-32/ISO-HDLC of 01 01 is 0x2fc51328 (zlib.crc32 gives the same), little-endian.
+    let mut bytes = frame(&ping);
+    assert_eq!(hex(&bytes), "07 01 01 28 13 c5 2f 00");
+    assert_eq!(decode::<HostMessage>(&mut bytes), Ok(ping));
+}
+
+#[test]
+fn small_estimate_frame() {
+    let msg = small_estimate();
+    assert_eq!(
+        postcard_bytes(&msg),
+        "01 01 88 27 \
+         02 00 00 fa 43 00 00 7a 43 \
+         02 00 80 ca 42 00 00 cd 42 \
+         02 \
+         02 00 00 00 00 00 00 20 42 \
+         00 00 00 00 00 00 20 42 00 00 00 00 00 00 00 00 \
+         00 00 00 00 00 00 00 3f 00 00 00 00 00 00 00 00 \
+         00 00 00 3f 00 00 00"
+    );
+    let mut bytes = frame(&msg);
+    assert_eq!(
+        hex(&bytes),
+        "06 01 01 88 27 02 01 03 fa 43 01 04 7a 43 02 04 80 ca 42 01 05 cd 42 02 02 \
+         01 01 01 01 01 03 20 42 01 01 01 01 01 03 20 42 01 01 01 01 01 01 01 01 01 \
+         01 01 01 01 01 02 3f 01 01 01 01 01 01 01 01 01 01 02 3f 01 01 05 3d 73 c3 \
+         c4 00"
+    );
+    assert_eq!(bytes.len(), 77);
+    assert_eq!(decode::<DeviceMessage>(&mut bytes), Ok(msg));
+}
+
+#[test]
+fn discriminants_are_as_documented() {
+    let first_byte = |s: String| u8::from_str_radix(&s[..2], 16).unwrap();
+    let device: std::vec::Vec<u8> = device_messages()
+        .iter()
+        .map(|m| first_byte(postcard_bytes(m)))
+        .collect();
+    // device_messages(): Hello, Estimate, Fault, CalibrationAck, SettingsAck, Pong, 5 × Log, 6 × Refused.
+    assert_eq!(device, [0, 1, 2, 4, 6, 7, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5]);
+    let host: std::vec::Vec<u8> = host_messages()
+        .iter()
+        .map(|m| first_byte(postcard_bytes(m)))
+        .collect();
+    assert_eq!(host, [0, 1, 2, 3, 4, 4, 5, 6, 7]);
+
+    let levels = [
+        LogLevel::Error,
+        LogLevel::Warn,
+        LogLevel::Info,
+        LogLevel::Debug,
+        LogLevel::Trace,
+    ];
+    let levels: std::vec::Vec<String> = levels.iter().map(postcard_bytes).collect();
+    assert_eq!(levels, ["00", "01", "02", "03", "04"]);
+    let reasons: std::vec::Vec<u8> = crate::common::refuse_reasons()
+        .into_iter()
+        .map(|r| first_byte(postcard_bytes(&r)))
+        .collect();
+    assert_eq!(reasons, [0, 1, 2, 3, 4, 5]);
+}
+
+#[test]
+fn hello_layout_is_frozen() {
+    let hello = DeviceMessage::Hello {
+        protocol_version: PROTOCOL_VERSION,
+        firmware_version: "0.1.0".try_into().unwrap(),
+        calibration_id: 300,
+        n_actuators: 6,
+    };
+    assert_eq!(postcard_bytes(&hello), "00 01 05 30 2e 31 2e 30 ac 02 06");
+    assert_eq!(postcard_bytes(&HostMessage::Hello), "00");
+}
+
+#[test]
+fn settings_layout() {
+    let s = protocol::Settings {
+        contact_threshold_mn: None,
+        lever_mm: 12.5,
+        admissible_radius_mm: 1.5,
+        alarm_clear_margin_mm: 0.25,
+    };
+    assert_eq!(
+        postcard_bytes(&HostMessage::SetSettings(s)),
+        "04 00 00 00 48 41 00 00 c0 3f 00 00 80 3e"
+    );
+}
