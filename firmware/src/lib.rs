@@ -6,6 +6,7 @@
 //! - [`mprls`]: Honeywell MPRLS0025PA pressure sensors, six of them behind a
 //!   TCA9548A mux (via the `xca9548a` crate).
 //! - [`tmcl`]: the Trinamic TMCM-6214 pump controller's TMCL protocol.
+//! - [`fault`]: the device's faults and the names of every status bit.
 //!
 //! Nothing here blocks: every call is one bounded transfer or a poll that
 //! returns `Pending`, and every wait has a deadline on the [`Clock`].
@@ -14,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod clock;
+pub mod fault;
 pub mod mprls;
 pub mod tmcl;
 

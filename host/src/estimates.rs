@@ -1,7 +1,8 @@
 //! The estimates file (INTERFACES.md §3.4): columns and fast row formatting,
 //! shared by `estimate` and the live logger.
 
-use estimator_core::{Estimate, Status};
+use estimator_core::Estimate;
+use firmware::fault::status_names;
 
 /// Decimals written per quantity: finer than any sensor resolves.
 const FORCE_DECIMALS: u32 = 3;
@@ -50,61 +51,93 @@ pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     }
 }
 
-/// The `status` cell: `ok`, or the flags' names joined by `;`.
-pub fn push_status(out: &mut Vec<u8>, status: Status) {
-    if status.is_empty() {
+/// The `status` cell: `ok`, or the names of the bits of a status word
+/// (estimator flags, then device faults) joined by `;`.
+pub fn push_status(out: &mut Vec<u8>, word: u32) {
+    if word == 0 {
         out.extend_from_slice(b"ok");
         return;
     }
-    let mut first = true;
-    for (flag, name) in Status::NAMES {
-        if status.contains(flag) {
-            if !first {
-                out.push(b';');
-            }
-            out.extend_from_slice(name.as_bytes());
-            first = false;
+    for (i, name) in status_names(word).enumerate() {
+        if i > 0 {
+            out.push(b';');
+        }
+        // Writing into a Vec cannot fail.
+        let _ = std::io::Write::write_fmt(out, format_args!("{name}"));
+    }
+}
+
+/// One row of an estimates file, from an offline estimate or a device frame.
+#[derive(Debug, Clone, Copy)]
+pub struct Row<'a> {
+    /// Bit `i`: actuator `i + 1` in contact.
+    pub contact: u8,
+    /// Actuator forces (mN); NaN where unknown (its contact cell is then empty too).
+    pub forces_mn: &'a [f32],
+    /// `[fx mN, fy mN, tx N·mm, ty N·mm]`.
+    pub wrench: [f32; 4],
+    /// `[dx mm, dy mm, thx rad, thy rad]`.
+    pub deflection: [f32; 4],
+    /// Tip deflection (mm).
+    pub tip_mm: f32,
+    /// Alarm raised.
+    pub alarm: bool,
+    /// Status word: estimator flags in bits 0–15, device faults above.
+    pub status: u32,
+}
+
+impl<'a> Row<'a> {
+    /// The row of an estimate of `n` actuators.
+    pub fn of_estimate(e: &'a Estimate<f32>, n: usize) -> Self {
+        let (w, d) = (&e.wrench, &e.deflection);
+        Self {
+            contact: e.contact,
+            forces_mn: e.forces_mn.get(..n).unwrap_or(&[]),
+            wrench: [w.fx_mn, w.fy_mn, w.tx_nmm, w.ty_nmm],
+            deflection: [d.dx_mm, d.dy_mm, d.thx_rad, d.thy_rad],
+            tip_mm: e.tip_mm,
+            alarm: e.alarm,
+            status: u32::from(e.status.bits()),
         }
     }
 }
 
-/// Appends the cells after `t_s` for one estimate of `n` actuators (each
-/// preceded by a comma), in the order of [`header_columns`].
-pub fn push_row(out: &mut Vec<u8>, e: &Estimate<f32>, n: usize) {
-    let forces = e.forces_mn.get(..n).unwrap_or(&[]);
-    for (i, f) in forces.iter().enumerate() {
+/// Appends the cells after `t_s` (each preceded by a comma), in the order
+/// of [`header_columns`].
+pub fn push_row(out: &mut Vec<u8>, row: &Row) {
+    for (i, f) in row.forces_mn.iter().enumerate() {
         out.push(b',');
         if f.is_finite() {
-            out.push(if e.contact & (1 << i) != 0 {
+            out.push(if row.contact & (1 << i) != 0 {
                 b'1'
             } else {
                 b'0'
             });
         }
     }
-    for &f in forces {
+    for &f in row.forces_mn {
         out.push(b',');
         push_fixed(out, f64::from(f), FORCE_DECIMALS);
     }
-    let w = &e.wrench;
-    let d = &e.deflection;
+    let [fx, fy, tx, ty] = row.wrench;
+    let [dx, dy, thx, thy] = row.deflection;
     let cells = [
-        (w.fx_mn, FORCE_DECIMALS),
-        (w.fy_mn, FORCE_DECIMALS),
-        (w.tx_nmm, TORQUE_DECIMALS),
-        (w.ty_nmm, TORQUE_DECIMALS),
-        (d.dx_mm, LENGTH_DECIMALS),
-        (d.dy_mm, LENGTH_DECIMALS),
-        (d.thx_rad.to_degrees(), ANGLE_DECIMALS),
-        (d.thy_rad.to_degrees(), ANGLE_DECIMALS),
-        (e.tip_mm, LENGTH_DECIMALS),
+        (fx, FORCE_DECIMALS),
+        (fy, FORCE_DECIMALS),
+        (tx, TORQUE_DECIMALS),
+        (ty, TORQUE_DECIMALS),
+        (dx, LENGTH_DECIMALS),
+        (dy, LENGTH_DECIMALS),
+        (thx.to_degrees(), ANGLE_DECIMALS),
+        (thy.to_degrees(), ANGLE_DECIMALS),
+        (row.tip_mm, LENGTH_DECIMALS),
     ];
     for (x, decimals) in cells {
         out.push(b',');
         push_fixed(out, f64::from(x), decimals);
     }
-    out.extend_from_slice(if e.alarm { b",1," } else { b",0," });
-    push_status(out, e.status);
+    out.extend_from_slice(if row.alarm { b",1," } else { b",0," });
+    push_status(out, row.status);
 }
 
 #[cfg(test)]
@@ -133,10 +166,10 @@ mod tests {
     #[test]
     fn status_cell() {
         let mut v = Vec::new();
-        push_status(&mut v, Status::SENSOR_FAULT | Status::VOLUME_OUT_OF_RANGE);
-        assert_eq!(v, b"sensor_fault;volume_out_of_range");
+        push_status(&mut v, 0b11 | (1 << 20) | (1 << 30));
+        assert_eq!(v, b"sensor_fault;volume_out_of_range;pump_stale;bit30");
         v.clear();
-        push_status(&mut v, Status::empty());
+        push_status(&mut v, 0);
         assert_eq!(v, b"ok");
     }
 }

@@ -281,7 +281,7 @@ fn estimate_chunk(
         let reading = parse_row(&record, cols, header, path, line)?;
         let e = estimator.step(settings, &reading);
         out.extend_from_slice(record.get(cols.t).unwrap_or_default().trim_ascii());
-        estimates::push_row(&mut out, &e, cols.n);
+        estimates::push_row(&mut out, &estimates::Row::of_estimate(&e, cols.n));
         out.push(b'\n');
         summary.rows += 1;
         summary.faults += u64::from(!e.status.is_empty());
