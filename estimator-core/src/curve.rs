@@ -188,17 +188,13 @@ fn hermite<T: Real>(xa: T, xb: T, ya: T, yb: T, ma: T, mb: T, x: T) -> T {
 /// sign differs from the first secant, capped at three times it.
 fn end_slope<T: Real>(x: &[T], y: &[T], start: bool) -> T {
     let n = x.len();
-    let (i0, i1, i2) = if start {
-        (0, 1, 2)
-    } else {
-        (n - 1, n - 2, n - 3)
-    };
-    let d0 = (y[i1] - y[i0]) / (x[i1] - x[i0]);
+    let secant = |a: usize, b: usize| (y[b] - y[a]) / (x[b] - x[a]);
     if n == 2 {
-        return d0;
+        return secant(0, 1);
     }
+    let (i0, i1, i2) = if start { (0, 1, 2) } else { (n - 1, n - 2, n - 3) };
+    let (d0, d1) = (secant(i0, i1), secant(i1, i2));
     let (h0, h1) = ((x[i1] - x[i0]).abs(), (x[i2] - x[i1]).abs());
-    let d1 = (y[i2] - y[i1]) / (x[i2] - x[i1]);
     let m = ((T::of(2.0) * h0 + h1) * d0 - h0 * d1) / (h0 + h1);
     if m * d0 <= T::zero() {
         T::zero()

@@ -146,16 +146,9 @@ pub fn fit_actuator(
     }
     let (spline, sweeps, cross_validation) = fit_internal_pressure(inflation, max_volume_ul)?;
 
-    let zero = SWEEP_LOW * max_volume_ul;
-    let (rest_sum, rest_n) = inflation
-        .iter()
-        .filter(|s| s.volume_ul <= zero)
-        .fold((0.0, 0.0), |(sum, n), s| (sum + s.pressure_kpa, n + 1.0));
-    let ambient_kpa = if rest_n > 0.0 {
-        rest_sum / rest_n
-    } else {
-        spline.eval(0.0).0
-    };
+    // The fitted pressure at zero volume: unbiased by the samples just above
+    // zero that a "near zero" mean would take in.
+    let ambient_kpa = spline.eval(0.0).0;
     let p_int_gauge_kpa = spline.to_curve(-ambient_kpa);
     let residual_q99_kpa = quantile_abs(
         inflation

@@ -90,7 +90,7 @@ impl SplineFit {
         let mut a = self.ata;
         let scale = (0..m).map(|i| a[(i, i)]).fold(0.0, f64::max).max(1.0);
         for i in 0..MAX_BASIS {
-            a[(i, i)] += if i < m { 1e-10 * scale } else { 1.0 };
+            a[(i, i)] += if i < m { 1e-12 * scale } else { 1.0 };
         }
         let coefficients = a.cholesky()?.solve(&self.aty);
         coefficients

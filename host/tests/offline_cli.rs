@@ -1,0 +1,262 @@
+//! `calibrate`, `estimate`, `evaluate` as a user runs them: bad input gets one
+//! line naming file, line and column, and a documented exit code.
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Output},
+};
+
+fn otosense(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_otosense"))
+        .args(args)
+        .output()
+        .expect("run otosense")
+}
+
+fn sample(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/sample")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+/// The one line of stderr, asserting there is exactly one and no panic.
+fn error_line(out: &Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!err.contains("panicked") && !err.contains("backtrace"), "{err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    lines[0].to_string()
+}
+
+fn write(dir: &Path, name: &str, content: &[u8]) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, content).unwrap();
+    path
+}
+
+const HEADER: &str = "t_s,v1_ul,v2_ul,v3_ul,v4_ul,v5_ul,v6_ul,p1_kpa,p2_kpa,p3_kpa,p4_kpa,p5_kpa,p6_kpa\n";
+const ROW: &str = "0.00,600,600,600,600,600,600,140,140,145,142,145,146\n";
+
+fn estimate(dir: &Path, trial: &Path) -> (Output, PathBuf) {
+    let out = dir.join("est.csv");
+    let o = otosense(&[
+        "estimate",
+        "--calibration",
+        &sample("calibration.toml"),
+        "--input",
+        trial.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    (o, out)
+}
+
+fn bad_trial(content: &str, code: i32, expect: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let trial = write(dir.path(), "trial.csv", content.as_bytes());
+    let (out, _) = estimate(dir.path(), &trial);
+    assert_eq!(out.status.code(), Some(code), "{out:?}");
+    let line = error_line(&out);
+    assert!(line.contains(expect), "expected '{expect}' in: {line}");
+}
+
+#[test]
+fn missing_column() {
+    let header = HEADER.replace(",p3_kpa", ",p3");
+    bad_trial(&format!("{header}{ROW}"), 3, "trial.csv:1: missing column 'p3_kpa'");
+}
+
+#[test]
+fn malformed_number() {
+    let row = ROW.replace(",145,142", ",14x5,142");
+    bad_trial(
+        &format!("{HEADER}{ROW}{ROW}{row}"),
+        3,
+        "trial.csv:4:10: malformed number '14x5' in column 'p3_kpa'",
+    );
+}
+
+#[test]
+fn malformed_number_deep_in_a_big_file_names_its_line() {
+    let mut text = HEADER.to_string();
+    for _ in 0..50_000 {
+        text += ROW;
+    }
+    text += &ROW.replace("600,600,600,600,600,600", "600,600,600,600,600,abc");
+    bad_trial(&text, 3, "trial.csv:50002:7: malformed number 'abc' in column 'v6_ul'");
+}
+
+#[test]
+fn not_csv() {
+    bad_trial("\u{0}\u{1}\u{2}binary\u{0}\n\u{3}", 3, "trial.csv:1: not a CSV file");
+    bad_trial("{\"json\": true}\n", 3, "missing column");
+}
+
+#[test]
+fn empty_file_and_header_only() {
+    bad_trial("", 3, "trial.csv:1: empty file");
+    bad_trial(HEADER, 3, "trial.csv:2: no data rows");
+}
+
+#[test]
+fn row_of_the_wrong_width() {
+    bad_trial(&format!("{HEADER}{ROW}0.02,1,2\n"), 3, "trial.csv:3: row has 3 fields, the header has 13");
+}
+
+#[test]
+fn missing_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, _) = estimate(dir.path(), &dir.path().join("nope.csv"));
+    assert_eq!(out.status.code(), Some(4));
+    assert!(error_line(&out).contains("nope.csv: No such file"));
+}
+
+#[test]
+fn missing_readings_are_faults_not_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let gap = ROW.replace(",145,142", ",,142").replace("0.00,", "0.01,");
+    let trial = write(dir.path(), "trial.csv", format!("{HEADER}{ROW}{gap}{ROW}").as_bytes());
+    let (out, est) = estimate(dir.path(), &trial);
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let text = std::fs::read_to_string(est).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    assert_eq!(rows.len(), 4);
+    let header: Vec<&str> = rows[0].split(',').collect();
+    let cell = |row: &str, name: &str| {
+        let i = header.iter().position(|h| *h == name).unwrap();
+        row.split(',').nth(i).unwrap().to_string()
+    };
+    assert_eq!(cell(rows[2], "t_s"), "0.01");
+    assert_eq!(cell(rows[2], "alarm"), "1");
+    assert_eq!(cell(rows[2], "status"), "sensor_fault");
+    assert_eq!(cell(rows[2], "c3"), "", "unknown contact is an empty cell");
+    assert_eq!(cell(rows[2], "f3_mn"), "");
+    assert_eq!(cell(rows[2], "dx_mm"), "");
+    assert_ne!(cell(rows[2], "f1_mn"), "", "the other actuators are still estimated");
+    assert_eq!(cell(rows[1], "status"), "ok");
+}
+
+fn bad_calibration(edit: impl Fn(&str) -> String, expect: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read_to_string(sample("calibration.toml")).unwrap();
+    let cal = write(dir.path(), "cal.toml", edit(&good).as_bytes());
+    let trial = write(dir.path(), "trial.csv", format!("{HEADER}{ROW}").as_bytes());
+    let out = otosense(&[
+        "estimate",
+        "--calibration",
+        cal.to_str().unwrap(),
+        "--input",
+        trial.to_str().unwrap(),
+        "-o",
+        dir.path().join("e.csv").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    let line = error_line(&out);
+    assert!(line.contains(expect), "expected '{expect}' in: {line}");
+}
+
+#[test]
+fn truncated_calibration() {
+    bad_calibration(|t| t[..t.len() / 2].to_string(), "cal.toml:");
+    bad_calibration(|t| t[..t.len() / 2].to_string(), "not a valid calibration");
+}
+
+#[test]
+fn invalid_calibration_names_the_actuator_and_its_line() {
+    // Make actuator 3's transmission negative: the file's 3rd [[actuator]].
+    let line_of_third = |t: &str| {
+        t.lines().enumerate().filter(|(_, l)| *l == "[[actuator]]").nth(2).unwrap().0 + 1
+    };
+    bad_calibration(
+        |t| {
+            let start = t.match_indices("[actuator.transmission_mn_per_kpa]").nth(2).unwrap().0;
+            let values = start + t[start..].find("values = [").unwrap() + "values = [".len();
+            format!("{}-{}", &t[..values], &t[values..])
+        },
+        "invalid calibration: actuator 3: transmission_mn_per_kpa must be > 0",
+    );
+    let good = std::fs::read_to_string(sample("calibration.toml")).unwrap();
+    let expected = format!("cal.toml:{}:1:", line_of_third(&good));
+    bad_calibration(
+        |t| {
+            let start = t.match_indices("[actuator.transmission_mn_per_kpa]").nth(2).unwrap().0;
+            let values = start + t[start..].find("values = [").unwrap() + "values = [".len();
+            format!("{}-{}", &t[..values], &t[values..])
+        },
+        &expected,
+    );
+}
+
+#[test]
+fn not_a_calibration() {
+    bad_calibration(|_| "hello".to_string(), "cal.toml:1:");
+    bad_calibration(|t| t.replace("otosense-calibration/1", "otosense-calibration/9"), "format is");
+}
+
+#[test]
+fn calibrate_refuses_bad_characterisation() {
+    let dir = tempfile::tempdir().unwrap();
+    let loading = write(dir.path(), "loading.csv", b"t_s,actuator,volume_ul,pressure_kpa,force_mn\n0,1,300,120,5\n");
+    let out = otosense(&[
+        "calibrate",
+        "--inflation",
+        &sample("inflation.csv.gz"),
+        "--loading",
+        loading.to_str().unwrap(),
+        "-o",
+        dir.path().join("c.toml").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(3));
+    assert!(error_line(&out).contains("loading.csv:1: missing column 'compression_mm'"));
+}
+
+#[test]
+fn evaluate_prints_the_contract_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let trial = sample("trans_2.csv.gz");
+    let (out, est) = estimate(dir.path(), Path::new(&trial));
+    assert!(out.status.success());
+    let out = otosense(&["evaluate", "--estimates", est.to_str().unwrap(), "--reference", &trial, "--json"]);
+    assert!(out.status.success(), "{out:?}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["f1_mn", "f6_mn", "fx_mn", "fy_mn", "tx_nmm", "ty_nmm", "dx_mm", "dy_mm", "thx_deg", "thy_deg"] {
+        assert!(v[key]["mae"].as_f64().unwrap() >= 0.0, "{key}");
+        assert!(v[key]["sd"].as_f64().unwrap() >= 0.0, "{key}");
+    }
+    assert!(v["contact_accuracy"].as_f64().unwrap() > 0.99);
+    assert!(v["tip_mm"]["max"].as_f64().unwrap() < 0.2);
+    // One summary line on stderr.
+    assert!(String::from_utf8_lossy(&out.stderr).starts_with("evaluate: 2001 rows"));
+}
+
+#[test]
+fn evaluate_splits_a_wrench_when_no_actuator_forces_are_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let trial = sample("trans_3.csv.gz");
+    let (_, est) = estimate(dir.path(), Path::new(&trial));
+    // The reference without f1..f6: eq. 6 must stand in.
+    let full = otosense::table::Table::read(Path::new(&trial)).unwrap();
+    let actuator_force = |name: &str| {
+        name.strip_prefix('f')
+            .and_then(|r| r.strip_suffix("_mn"))
+            .is_some_and(|d| d.chars().all(|c| c.is_ascii_digit()))
+    };
+    let keep: Vec<usize> = (0..full.header.len())
+        .filter(|&i| !actuator_force(&full.header.names()[i]))
+        .collect();
+    let mut text = keep.iter().map(|&i| full.header.names()[i].as_str()).collect::<Vec<_>>().join(",") + "\n";
+    for (_, rec) in &full.rows {
+        let cells: Vec<String> = keep.iter().map(|&i| String::from_utf8_lossy(&rec[i]).to_string()).collect();
+        text += &(cells.join(",") + "\n");
+    }
+    let reduced = write(dir.path(), "reduced.csv", text.as_bytes());
+    let out = otosense(&["evaluate", "--estimates", est.to_str().unwrap(), "--reference", reduced.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{out:?}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v.get("contact_accuracy").is_none(), "no contact reference from a wrench split");
+    // The minimum-norm split differs from the true forces by the 450 mN preload.
+    let f1 = v["f1_mn"]["mae"].as_f64().unwrap();
+    assert!(f1 > 300.0 && f1 < 600.0, "{f1}");
+}

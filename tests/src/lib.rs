@@ -1,0 +1,33 @@
+//! Helpers shared by the whole-system tests: where the sample recording is,
+//! and running the offline pipeline on it.
+
+use std::path::{Path, PathBuf};
+
+use otosense::cmd::{estimate, evaluate};
+
+/// The sample recording shipped in the repository (gzip CSV).
+pub fn sample(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/sample").join(name)
+}
+
+/// The sample trials: contact, translation, rotation.
+pub const TRIALS: [&str; 13] = [
+    "contact_d0.5", "contact_d1.0", "contact_d1.5", "contact_d2.0", "trans_1", "trans_2", "trans_3",
+    "trans_4", "trans_5", "trans_6", "rot_1", "rot_2", "rot_3",
+];
+
+/// Estimates `trial` with `calibration` into `dir` and evaluates it against
+/// its own reference columns.
+pub fn estimate_and_evaluate(
+    dir: &Path,
+    calibration: &Path,
+    trial: &str,
+    threshold_mn: Option<f64>,
+    zero: estimate::Zero,
+) -> evaluate::Evaluation {
+    let input = sample(&format!("{trial}.csv.gz"));
+    let output = dir.join(format!("{trial}.estimates.csv"));
+    estimate::run(calibration, &input, &output, threshold_mn, zero).expect("estimate");
+    let geometry = estimator_core::Geometry::paper();
+    evaluate::evaluate(&output, &input, &geometry).expect("evaluate")
+}
