@@ -192,7 +192,11 @@ fn end_slope<T: Real>(x: &[T], y: &[T], start: bool) -> T {
     if n == 2 {
         return secant(0, 1);
     }
-    let (i0, i1, i2) = if start { (0, 1, 2) } else { (n - 1, n - 2, n - 3) };
+    let (i0, i1, i2) = if start {
+        (0, 1, 2)
+    } else {
+        (n - 1, n - 2, n - 3)
+    };
     let (d0, d1) = (secant(i0, i1), secant(i1, i2));
     let (h0, h1) = ((x[i1] - x[i0]).abs(), (x[i2] - x[i1]).abs());
     let m = ((T::of(2.0) * h0 + h1) * d0 - h0 * d1) / (h0 + h1);

@@ -185,6 +185,32 @@ pub struct Estimate<T: Real> {
     pub status: Status,
 }
 
+impl<T: Real> Estimate<T> {
+    /// Nothing known: every value NaN, no contact, the alarm raised.
+    pub fn unknown(status: Status) -> Self {
+        let nan = T::nan();
+        Self {
+            contact: 0,
+            forces_mn: [nan; MAX_ACTUATORS],
+            wrench: Wrench {
+                fx_mn: nan,
+                fy_mn: nan,
+                tx_nmm: nan,
+                ty_nmm: nan,
+            },
+            deflection: Deflection {
+                dx_mm: nan,
+                dy_mm: nan,
+                thx_rad: nan,
+                thy_rad: nan,
+            },
+            tip_mm: nan,
+            alarm: true,
+            status,
+        }
+    }
+}
+
 /// A validated calibration, ready to estimate.
 #[derive(Debug, Clone)]
 pub struct Estimator<T: Real> {
@@ -286,25 +312,9 @@ impl<T: Real> Estimator<T> {
             *k = a.stiffness_n_per_mm.eval(v);
         }
         let n = self.len();
-        let mut estimate = Estimate {
-            contact,
-            forces_mn,
-            wrench: Wrench {
-                fx_mn: nan,
-                fy_mn: nan,
-                tx_nmm: nan,
-                ty_nmm: nan,
-            },
-            deflection: Deflection {
-                dx_mm: nan,
-                dy_mm: nan,
-                thx_rad: nan,
-                thy_rad: nan,
-            },
-            tip_mm: nan,
-            alarm: true,
-            status,
-        };
+        let mut estimate = Estimate::unknown(status);
+        estimate.contact = contact;
+        estimate.forces_mn = forces_mn;
         if status.contains(Status::SENSOR_FAULT) {
             return estimate;
         }

@@ -12,8 +12,10 @@ pub const MIN_ZERO_SAMPLES: u32 = 10;
 /// Averages each sensor's pressure over the leading zero-volume samples.
 #[derive(Debug, Clone, Copy)]
 pub struct AmbientZeroing<T: Real> {
-    /// Sum of deviations from the calibrated ambient: small numbers, so
-    /// that `f32` loses nothing over thousands of samples.
+    /// Each sensor's first pressure: deviations from it are small numbers,
+    /// so that `f32` loses nothing over thousands of samples, and the result
+    /// does not depend on which calibration is loaded.
+    origin: [T; MAX_ACTUATORS],
     deviation_sum: [T; MAX_ACTUATORS],
     count: [u32; MAX_ACTUATORS],
     leading: bool,
@@ -22,6 +24,7 @@ pub struct AmbientZeroing<T: Real> {
 impl<T: Real> Default for AmbientZeroing<T> {
     fn default() -> Self {
         Self {
+            origin: [T::nan(); MAX_ACTUATORS],
             deviation_sum: [T::zero(); MAX_ACTUATORS],
             count: [0; MAX_ACTUATORS],
             leading: true,
@@ -48,12 +51,18 @@ impl<T: Real> AmbientZeroing<T> {
             self.leading = false;
             return false;
         }
-        let sensors = calibration.actuators.iter().zip(&reading.pressures_kpa);
+        let [pmin, pmax] = calibration.sensor_range_kpa;
+        let sensors = reading
+            .pressures_kpa
+            .iter()
+            .take(calibration.actuators.len());
         let sums = self.deviation_sum.iter_mut().zip(self.count.iter_mut());
-        for ((a, &p), (sum, count)) in sensors.zip(sums) {
-            let [pmin, pmax] = calibration.sensor_range_kpa;
+        for ((&p, origin), (sum, count)) in sensors.zip(self.origin.iter_mut()).zip(sums) {
             if p.is_finite() && p >= pmin && p <= pmax {
-                *sum += p - a.ambient_kpa;
+                if *count == 0 {
+                    *origin = p;
+                }
+                *sum += p - *origin;
                 *count += 1;
             }
         }
@@ -69,10 +78,12 @@ impl<T: Real> AmbientZeroing<T> {
     /// where fewer than [`MIN_ZERO_SAMPLES`] were seen.
     pub fn ambient_kpa(&self, calibration: &Calibration<T>) -> [T; MAX_ACTUATORS] {
         let mut out = [T::nan(); MAX_ACTUATORS];
-        let taken = self.deviation_sum.iter().zip(&self.count);
-        for ((slot, a), (&sum, &count)) in out.iter_mut().zip(&calibration.actuators).zip(taken) {
+        let taken = self.origin.iter().zip(&self.deviation_sum).zip(&self.count);
+        for ((slot, a), ((&origin, &sum), &count)) in
+            out.iter_mut().zip(&calibration.actuators).zip(taken)
+        {
             *slot = if count >= MIN_ZERO_SAMPLES {
-                a.ambient_kpa + sum / T::of(f64::from(count))
+                origin + sum / T::of(f64::from(count))
             } else {
                 a.ambient_kpa
             };

@@ -24,7 +24,11 @@ fn held_constant_beyond_the_ends_and_nan_in_nan_out() {
     assert_eq!(curve.eval(f64::NEG_INFINITY), 1.0);
     assert_eq!(curve.eval(f64::INFINITY), 11.0);
     assert!(curve.eval(f64::NAN).is_nan());
-    let empty = Curve::<f64> { knots: Default::default(), values: Default::default(), slopes: Default::default() };
+    let empty = Curve::<f64> {
+        knots: Default::default(),
+        values: Default::default(),
+        slopes: Default::default(),
+    };
     assert!(empty.eval(1.0).is_nan());
     assert_eq!(Curve::constant(3.0, 4.0).eval(-1e9), 4.0);
 }
@@ -47,9 +51,17 @@ fn pchip_matches_scipy() {
     let x = [0.0, 1.0, 2.0, 4.0];
     let y = [0.0, 1.0, 1.5, 1.6];
     let p = Curve::pchip(&x, &y).unwrap();
-    let expected: [(f64, f64); 3] = [(0.5, 0.5729166666666667), (1.5, 1.3208333333333333), (3.0, 1.575)];
+    let expected: [(f64, f64); 3] = [
+        (0.5, 0.5729166666666667),
+        (1.5, 1.3208333333333333),
+        (3.0, 1.575),
+    ];
     for (xi, yi) in expected {
-        assert!((p.eval(xi) - yi).abs() < 1e-6, "{xi}: {} vs {yi}", p.eval(xi));
+        assert!(
+            (p.eval(xi) - yi).abs() < 1e-6,
+            "{xi}: {} vs {yi}",
+            p.eval(xi)
+        );
     }
 }
 

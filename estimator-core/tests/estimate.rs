@@ -48,7 +48,12 @@ fn forces_are_recovered_and_give_the_wrench_and_deflection() {
         .iter()
         .map(|a| a.stiffness_n_per_mm.eval(600.0))
         .collect();
-    let u = Vector4::new(e.deflection.dx_mm, e.deflection.dy_mm, e.deflection.thx_rad, e.deflection.thy_rad);
+    let u = Vector4::new(
+        e.deflection.dx_mm,
+        e.deflection.dy_mm,
+        e.deflection.thx_rad,
+        e.deflection.thy_rad,
+    );
     let residual = est.geometry().stiffness(&k) * u - w * 1e-3;
     assert!(residual.norm() < 1e-12, "{residual}");
     let tip = ((u[0] + 12.5 * u[3]).powi(2) + (u[1] - 12.5 * u[2]).powi(2)).sqrt();
@@ -67,7 +72,10 @@ fn contact_needs_force_above_the_threshold() {
     assert!((e.forces_mn[1] - 21.0).abs() < 1e-9);
     assert_eq!(e.forces_mn[2], 0.0, "a membrane can only push");
     // The paper's rule: threshold 0.
-    let paper = Settings { contact_threshold_mn: Some(0.0), ..Settings::default() };
+    let paper = Settings {
+        contact_threshold_mn: Some(0.0),
+        ..Settings::default()
+    };
     let e = est.step(&paper, &reading_for(&est, 400.0, &forces));
     assert_eq!(e.contact, 0b11_0011);
 }
@@ -82,7 +90,10 @@ fn unsafe_tip_raises_the_alarm() {
     assert!(e.status.is_empty());
     assert!(e.tip_mm > 1.45, "{}", e.tip_mm);
     assert!(e.alarm);
-    let lenient = Settings { admissible_radius_mm: e.tip_mm * 1.01, ..Settings::default() };
+    let lenient = Settings {
+        admissible_radius_mm: e.tip_mm * 1.01,
+        ..Settings::default()
+    };
     assert!(!est.step(&lenient, &reading_for(&est, 300.0, &forces)).alarm);
 }
 
@@ -95,14 +106,25 @@ fn a_missing_reading_is_a_sensor_fault() {
     assert!(e.status.contains(Status::SENSOR_FAULT));
     assert!(e.alarm);
     assert!(e.forces_mn[3].is_nan());
-    assert!((e.forces_mn[0] - 100.0).abs() < 1e-9, "the other actuators are still estimated");
+    assert!(
+        (e.forces_mn[0] - 100.0).abs() < 1e-9,
+        "the other actuators are still estimated"
+    );
     assert!(e.wrench.fx_mn.is_nan() && e.deflection.dx_mm.is_nan() && e.tip_mm.is_nan());
     // Outside the sensor's range is a fault too.
     r.pressures_kpa[3] = 200.0;
-    assert!(est.step(&Settings::default(), &r).status.contains(Status::SENSOR_FAULT));
+    assert!(
+        est.step(&Settings::default(), &r)
+            .status
+            .contains(Status::SENSOR_FAULT)
+    );
     r.pressures_kpa[3] = 120.0;
     r.volumes_ul[2] = f64::INFINITY;
-    assert!(est.step(&Settings::default(), &r).status.contains(Status::SENSOR_FAULT));
+    assert!(
+        est.step(&Settings::default(), &r)
+            .status
+            .contains(Status::SENSOR_FAULT)
+    );
 }
 
 #[test]
@@ -144,42 +166,113 @@ fn calibration_is_validated() {
         Estimator::new(c).err()
     };
     assert_eq!(bad(|c| c.version = 9), Some(CalibrationError::Version(9)));
-    assert_eq!(bad(|c| c.actuators.clear()), Some(CalibrationError::NoActuators));
-    assert_eq!(bad(|c| c.sensor_range_kpa = [10.0, 5.0]), Some(CalibrationError::SensorRange));
+    assert_eq!(
+        bad(|c| c.actuators.clear()),
+        Some(CalibrationError::NoActuators)
+    );
+    assert_eq!(
+        bad(|c| c.sensor_range_kpa = [10.0, 5.0]),
+        Some(CalibrationError::SensorRange)
+    );
     assert_eq!(
         bad(|c| c.actuators[2].ambient_kpa = f64::NAN),
-        Some(CalibrationError::Value { actuator: 3, field: Field::Ambient })
+        Some(CalibrationError::Value {
+            actuator: 3,
+            field: Field::Ambient
+        })
     );
     assert_eq!(
         bad(|c| c.actuators[0].volume_range_ul = [700.0, 300.0]),
-        Some(CalibrationError::Value { actuator: 1, field: Field::VolumeRange })
+        Some(CalibrationError::Value {
+            actuator: 1,
+            field: Field::VolumeRange
+        })
     );
     assert_eq!(
         bad(|c| c.actuators[1].p_int_gauge_kpa.knots[1] = -1.0),
-        Some(CalibrationError::Curve { actuator: 2, field: Field::InternalPressure, error: CurveError::Unordered })
+        Some(CalibrationError::Curve {
+            actuator: 2,
+            field: Field::InternalPressure,
+            error: CurveError::Unordered
+        })
     );
     assert_eq!(
         bad(|c| {
             c.actuators[4].stiffness_n_per_mm.values.pop();
         }),
-        Some(CalibrationError::Curve { actuator: 5, field: Field::Stiffness, error: CurveError::Shape })
+        Some(CalibrationError::Curve {
+            actuator: 5,
+            field: Field::Stiffness,
+            error: CurveError::Shape
+        })
     );
     // a(V) crossing zero inside the valid range.
-    let e = bad(|c| c.actuators[5].transmission_mn_per_kpa = common::cubic(285.0, 665.0, [10.0, -0.03, 0.0, 0.0]));
-    assert!(matches!(e, Some(CalibrationError::NotPositive { actuator: 6, field: Field::Transmission, .. })), "{e:?}");
+    let e = bad(|c| {
+        c.actuators[5].transmission_mn_per_kpa =
+            common::cubic(285.0, 665.0, [10.0, -0.03, 0.0, 0.0])
+    });
+    assert!(
+        matches!(
+            e,
+            Some(CalibrationError::NotPositive {
+                actuator: 6,
+                field: Field::Transmission,
+                ..
+            })
+        ),
+        "{e:?}"
+    );
     // All actuators in one plane cannot resist torques.
-    assert_eq!(bad(|c| c.actuators.iter_mut().for_each(|a| a.z_mm = 0.0)), Some(CalibrationError::RankDeficient));
+    assert_eq!(
+        bad(|c| c.actuators.iter_mut().for_each(|a| a.z_mm = 0.0)),
+        Some(CalibrationError::RankDeficient)
+    );
 }
 
 #[test]
 fn settings_are_validated() {
     let ok = Settings::<f64>::default();
     assert!(ok.validate().is_ok());
-    assert!(Settings { contact_threshold_mn: Some(f64::NAN), ..ok }.validate().is_err());
-    assert!(Settings { contact_threshold_mn: Some(-1.0), ..ok }.validate().is_err());
-    assert!(Settings { admissible_radius_mm: 0.0, ..ok }.validate().is_err());
-    assert!(Settings { lever_mm: f64::INFINITY, ..ok }.validate().is_err());
-    assert!(Settings { max_condition: 3.0, ..ok }.validate().is_err());
+    assert!(
+        Settings {
+            contact_threshold_mn: Some(f64::NAN),
+            ..ok
+        }
+        .validate()
+        .is_err()
+    );
+    assert!(
+        Settings {
+            contact_threshold_mn: Some(-1.0),
+            ..ok
+        }
+        .validate()
+        .is_err()
+    );
+    assert!(
+        Settings {
+            admissible_radius_mm: 0.0,
+            ..ok
+        }
+        .validate()
+        .is_err()
+    );
+    assert!(
+        Settings {
+            lever_mm: f64::INFINITY,
+            ..ok
+        }
+        .validate()
+        .is_err()
+    );
+    assert!(
+        Settings {
+            max_condition: 3.0,
+            ..ok
+        }
+        .validate()
+        .is_err()
+    );
 }
 
 #[test]
@@ -193,7 +286,10 @@ fn single_precision_agrees_with_double() {
         r32.volumes_ul[i] = r64.volumes_ul[i] as f32;
         r32.pressures_kpa[i] = r64.pressures_kpa[i] as f32;
     }
-    let (a, b) = (est64.step(&Settings::default(), &r64), est32.step(&Settings::default(), &r32));
+    let (a, b) = (
+        est64.step(&Settings::default(), &r64),
+        est32.step(&Settings::default(), &r32),
+    );
     assert_eq!(a.contact, b.contact);
     for i in 0..6 {
         // Pressures near 140 kPa carry ~1e-5 kPa of f32 rounding; × a ≈ 60 mN/kPa.
@@ -221,7 +317,11 @@ fn zeroing_takes_the_leading_zero_volume_mean() {
     r.volumes_ul[0] = 0.0;
     assert!(!z.push(&cal, &r), "and it stays ended");
     let ambient = z.ambient_kpa(&cal);
-    assert!((ambient[0] - 103.3).abs() < 0.1 / 15.0 + 1e-9, "{}", ambient[0]);
+    assert!(
+        (ambient[0] - 103.3).abs() < 0.1 / 15.0 + 1e-9,
+        "{}",
+        ambient[0]
+    );
     // Weather: every sensor reads 2 kPa above calibration, no force anywhere.
     let mut drift = reading_for(&est, 500.0, &[0.0; 6]);
     for p in &mut drift.pressures_kpa[..6] {
@@ -263,11 +363,25 @@ fn wild() -> impl Strategy<Value = f64> {
     ]
 }
 
-fn check_flags<T: estimator_core::Real>(e: &estimator_core::Estimate<T>, n: usize) -> Result<(), TestCaseError> {
+fn check_flags<T: estimator_core::Real>(
+    e: &estimator_core::Estimate<T>,
+    n: usize,
+) -> Result<(), TestCaseError> {
     let values = e.forces_mn[..n]
         .iter()
-        .chain([&e.wrench.fx_mn, &e.wrench.fy_mn, &e.wrench.tx_nmm, &e.wrench.ty_nmm])
-        .chain([&e.deflection.dx_mm, &e.deflection.dy_mm, &e.deflection.thx_rad, &e.deflection.thy_rad, &e.tip_mm]);
+        .chain([
+            &e.wrench.fx_mn,
+            &e.wrench.fy_mn,
+            &e.wrench.tx_nmm,
+            &e.wrench.ty_nmm,
+        ])
+        .chain([
+            &e.deflection.dx_mm,
+            &e.deflection.dy_mm,
+            &e.deflection.thx_rad,
+            &e.deflection.thy_rad,
+            &e.tip_mm,
+        ]);
     for v in values {
         if !v.is_finite() {
             prop_assert!(!e.status.is_empty(), "unflagged non-finite value");

@@ -7,7 +7,10 @@ struct Noise(u64);
 
 impl Noise {
     fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
     fn normal(&mut self) -> f64 {
@@ -33,11 +36,17 @@ fn sweeps(n: usize, sigma: f64, noise: &mut Noise) -> Vec<InflationSample> {
     let mut out = Vec::new();
     for _ in 0..n {
         for _ in 0..100 {
-            out.push(InflationSample { volume_ul: 0.0, pressure_kpa: AMBIENT + sigma * noise.normal() });
+            out.push(InflationSample {
+                volume_ul: 0.0,
+                pressure_kpa: AMBIENT + sigma * noise.normal(),
+            });
         }
         for i in (0..=400).chain((0..400).rev()) {
             let v = VMAX * f64::from(i) / 400.0;
-            out.push(InflationSample { volume_ul: v, pressure_kpa: AMBIENT + gauge(v) + sigma * noise.normal() });
+            out.push(InflationSample {
+                volume_ul: v,
+                pressure_kpa: AMBIENT + gauge(v) + sigma * noise.normal(),
+            });
         }
     }
     out
@@ -87,13 +96,22 @@ fn recovers_a_known_actuator() {
     let (act, report) = fit_actuator(90.0, 3.5, &inflation, &loading(&levels, &mut noise)).unwrap();
     assert_eq!(report.sweeps, 2);
     assert_eq!(report.levels.len(), 5);
-    assert!((act.ambient_kpa - AMBIENT).abs() < 0.03, "{}", act.ambient_kpa);
+    assert!(
+        (act.ambient_kpa - AMBIENT).abs() < 0.03,
+        "{}",
+        act.ambient_kpa
+    );
     assert_eq!(act.volume_range_ul, [285.0, 665.0]);
     assert_eq!(act.max_volume_ul, VMAX);
     // A saturating curve is not a cubic: the fit takes more than one segment.
     assert!(report.segments > 1, "{report:?}");
     let cv1 = report.cross_validation[0].1;
-    let chosen = report.cross_validation.iter().find(|c| c.0 == report.segments).unwrap().1;
+    let chosen = report
+        .cross_validation
+        .iter()
+        .find(|c| c.0 == report.segments)
+        .unwrap()
+        .1;
     assert!(chosen < cv1, "{report:?}");
     for i in 0..=76 {
         let v = f64::from(i) * 10.0;
@@ -106,7 +124,11 @@ fn recovers_a_known_actuator() {
         assert!(ea.abs() < 0.02 && ek.abs() < 0.01, "at {v}: a {ea}, k {ek}");
     }
     // Noise only (σ 0.1 kPa): |residual| at the 99th percentile ≈ 2.58 σ.
-    assert!((report.residual_q99_kpa - 0.258).abs() < 0.03, "{}", report.residual_q99_kpa);
+    assert!(
+        (report.residual_q99_kpa - 0.258).abs() < 0.03,
+        "{}",
+        report.residual_q99_kpa
+    );
     let expected_floor = report.residual_q99_kpa * a_true(285.0);
     assert!((act.noise_floor_mn / expected_floor - 1.0).abs() < 0.02);
 }
@@ -119,10 +141,14 @@ fn a_cubic_truth_keeps_the_papers_cubic() {
     for _ in 0..2 {
         for i in (0..=400).chain((0..400).rev()) {
             let v = VMAX * f64::from(i) / 400.0;
-            inflation.push(InflationSample { volume_ul: v, pressure_kpa: AMBIENT + cubic(v) + 0.1 * noise.normal() });
+            inflation.push(InflationSample {
+                volume_ul: v,
+                pressure_kpa: AMBIENT + cubic(v) + 0.1 * noise.normal(),
+            });
         }
     }
-    let (_, report) = fit_actuator(0.0, 0.0, &inflation, &loading(&[300.0, 600.0], &mut noise)).unwrap();
+    let (_, report) =
+        fit_actuator(0.0, 0.0, &inflation, &loading(&[300.0, 600.0], &mut noise)).unwrap();
     assert_eq!(report.segments, 1, "{report:?}");
 }
 
@@ -142,11 +168,20 @@ fn a_single_sweep_still_cross_validates() {
 fn bad_data_is_refused_with_the_reason() {
     let mut noise = Noise(4);
     let inflation = sweeps(2, 0.1, &mut noise);
-    assert_eq!(fit_actuator(0.0, 0.0, &inflation, &[]).err(), Some(FitError::NoLoading));
-    assert_eq!(fit_actuator(0.0, 0.0, &inflation[..5], &loading(&[300.0], &mut noise)).err(), Some(FitError::NoInflation));
+    assert_eq!(
+        fit_actuator(0.0, 0.0, &inflation, &[]).err(),
+        Some(FitError::NoLoading)
+    );
+    assert_eq!(
+        fit_actuator(0.0, 0.0, &inflation[..5], &loading(&[300.0], &mut noise)).err(),
+        Some(FitError::NoInflation)
+    );
     let mut nan = inflation.clone();
     nan[7].pressure_kpa = f64::NAN;
-    assert_eq!(fit_actuator(0.0, 0.0, &nan, &loading(&[300.0], &mut noise)).err(), Some(FitError::NonFinite(7)));
+    assert_eq!(
+        fit_actuator(0.0, 0.0, &nan, &loading(&[300.0], &mut noise)).err(),
+        Some(FitError::NonFinite(7))
+    );
     // No compression at a level: its stiffness cannot be measured.
     let mut flat = loading(&[300.0, 500.0], &mut noise);
     for s in flat.iter_mut().filter(|s| s.volume_ul == 500.0) {
@@ -163,8 +198,14 @@ fn bad_data_is_refused_with_the_reason() {
     }
     assert!(matches!(
         fit_actuator(0.0, 0.0, &inflation, &backwards).err(),
-        Some(FitError::NonPositive { volume_ul: 300.0, .. })
+        Some(FitError::NonPositive {
+            volume_ul: 300.0,
+            ..
+        })
     ));
     let many: Vec<f64> = (0..17).map(|i| 100.0 + 30.0 * f64::from(i)).collect();
-    assert_eq!(fit_actuator(0.0, 0.0, &inflation, &loading(&many, &mut noise)).err(), Some(FitError::TooManyLevels));
+    assert_eq!(
+        fit_actuator(0.0, 0.0, &inflation, &loading(&many, &mut noise)).err(),
+        Some(FitError::TooManyLevels)
+    );
 }

@@ -7,6 +7,9 @@
 //!   TCA9548A mux (via the `xca9548a` crate).
 //! - [`tmcl`]: the Trinamic TMCM-6214 pump controller's TMCL protocol.
 //! - [`fault`]: the device's faults and the names of every status bit.
+//! - [`device`]: the device loop: sample → estimate → alarm → frame.
+//! - [`alarm`]: the alarm latch with hysteresis, and its pins.
+//! - [`link`]: framed messages to and from the host, never blocking.
 //!
 //! Nothing here blocks: every call is one bounded transfer or a poll that
 //! returns `Pending`, and every wait has a deadline on the [`Clock`].
@@ -14,9 +17,13 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod alarm;
 pub mod clock;
+pub mod device;
 pub mod fault;
+pub mod link;
 pub mod mprls;
 pub mod tmcl;
 
 pub use clock::Clock;
+pub use device::{Cycle, Device, DeviceConfig};

@@ -6,5 +6,6 @@ pub mod calfile;
 pub mod cmd;
 pub mod error;
 pub mod estimates;
+pub mod monitor;
 pub mod progress;
 pub mod table;

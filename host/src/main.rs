@@ -1,12 +1,12 @@
 //! `otosense`: see `otosense --help`.
 
-use std::{path::PathBuf, process::ExitCode};
+use std::{path::PathBuf, process::ExitCode, time::Duration};
 
 use clap::{Parser, Subcommand};
 use estimator_core::Geometry;
 use otosense::{
     calfile,
-    cmd::{calibrate, estimate, evaluate},
+    cmd::{calibrate, estimate, evaluate, flash, monitor, plot, upload},
     error::Result,
 };
 
@@ -77,6 +77,93 @@ enum Command {
         #[arg(long, value_name = "CALIBRATION")]
         calibration: Option<PathBuf>,
     },
+
+    // At the rig: the device's link, its calibration and firmware, and figures.
+    /// Live dashboard of the device's stream; optionally log it (CSV, MCAP).
+    Monitor {
+        /// Serial port or pseudo-terminal; default: the Teensy, found by USB id 16C0:0483.
+        #[arg(long, value_name = "PATH")]
+        port: Option<String>,
+        /// Record the estimates CSV (with seq and raw volumes and pressures; t_s = device time).
+        #[arg(long, value_name = "FILE")]
+        log: Option<PathBuf>,
+        /// Record every message in an MCAP file (Foxglove, ROS 2 tools).
+        #[arg(long, value_name = "FILE")]
+        mcap: Option<PathBuf>,
+        /// Print one status line a second instead of the dashboard.
+        #[arg(long)]
+        headless: bool,
+        /// Stop after S seconds.
+        #[arg(long, value_name = "S", value_parser = seconds)]
+        duration: Option<Duration>,
+        /// Baud rate (the Teensy's USB serial ignores it).
+        #[arg(long, value_name = "B", default_value_t = 115_200)]
+        baud: u32,
+    },
+    /// The device's calibration.
+    Calibration {
+        #[command(subcommand)]
+        command: CalibrationCommand,
+    },
+    /// Load firmware onto the Teensy 4.0 (built from this workspace if no HEX is given).
+    Flash {
+        /// Intel HEX file; default: build the firmware and convert it.
+        #[arg(value_name = "HEX")]
+        hex: Option<PathBuf>,
+        /// Seconds to wait for the Teensy's bootloader (press the button on the board).
+        #[arg(long, value_name = "S", value_parser = seconds, default_value = "30")]
+        wait: Duration,
+    },
+    /// Plot estimates (against a trial's reference) over time, alarms shaded, as PNG.
+    Plot {
+        /// Estimates written by `estimate` or `monitor --log`.
+        #[arg(value_name = "ESTIMATES")]
+        estimates: PathBuf,
+        /// The trial with reference columns.
+        #[arg(long, value_name = "TRIAL")]
+        reference: Option<PathBuf>,
+        /// Where to write the figure (PNG).
+        #[arg(short = 'o', value_name = "FIG.png")]
+        output: PathBuf,
+        /// Figure size in pixels, WIDTHxHEIGHT; default: 1600 wide, 300 per row of panels.
+        #[arg(long, value_name = "WxH", value_parser = pixels)]
+        size: Option<(u32, u32)>,
+    },
+}
+
+#[derive(Subcommand)]
+enum CalibrationCommand {
+    /// Send a calibration to the device and wait for it to be accepted.
+    Upload {
+        /// Calibration written by `calibrate`.
+        #[arg(value_name = "CAL")]
+        calibration: PathBuf,
+        /// Serial port or pseudo-terminal; default: the Teensy, found by USB id.
+        #[arg(long, value_name = "PATH")]
+        port: Option<String>,
+        /// Baud rate (the Teensy's USB serial ignores it).
+        #[arg(long, value_name = "B", default_value_t = 115_200)]
+        baud: u32,
+    },
+}
+
+/// A positive number of seconds.
+fn seconds(text: &str) -> std::result::Result<Duration, String> {
+    let s: f64 = text
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number"))?;
+    Duration::try_from_secs_f64(s)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .ok_or_else(|| format!("'{text}' is not a positive number of seconds"))
+}
+
+/// `WIDTHxHEIGHT` in pixels, each 200 to 10000.
+fn pixels(text: &str) -> std::result::Result<(u32, u32), String> {
+    let bad = || format!("'{text}' is not WIDTHxHEIGHT with each 200 to 10000, e.g. 1600x1200");
+    let (w, h) = text.split_once('x').ok_or_else(bad)?;
+    let side = |s: &str| s.parse::<u32>().ok().filter(|v| (200..=10_000).contains(v));
+    Ok((side(w).ok_or_else(bad)?, side(h).ok_or_else(bad)?))
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -119,6 +206,38 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+
+        // At the rig.
+        Command::Monitor {
+            port,
+            log,
+            mcap,
+            headless,
+            duration,
+            baud,
+        } => monitor::run(&monitor::Options {
+            port,
+            log,
+            mcap,
+            headless,
+            duration,
+            baud,
+        }),
+        Command::Calibration {
+            command:
+                CalibrationCommand::Upload {
+                    calibration,
+                    port,
+                    baud,
+                },
+        } => upload::run(&calibration, port.as_deref(), baud),
+        Command::Flash { hex, wait } => flash::run(hex.as_deref(), wait),
+        Command::Plot {
+            estimates,
+            reference,
+            output,
+            size,
+        } => plot::run(&estimates, reference.as_deref(), &output, size),
     }
 }
 

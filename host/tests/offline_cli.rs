@@ -24,7 +24,10 @@ fn sample(name: &str) -> String {
 /// The one line of stderr, asserting there is exactly one and no panic.
 fn error_line(out: &Output) -> String {
     let err = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!err.contains("panicked") && !err.contains("backtrace"), "{err}");
+    assert!(
+        !err.contains("panicked") && !err.contains("backtrace"),
+        "{err}"
+    );
     let lines: Vec<&str> = err.lines().collect();
     assert_eq!(lines.len(), 1, "{err}");
     lines[0].to_string()
@@ -36,7 +39,8 @@ fn write(dir: &Path, name: &str, content: &[u8]) -> PathBuf {
     path
 }
 
-const HEADER: &str = "t_s,v1_ul,v2_ul,v3_ul,v4_ul,v5_ul,v6_ul,p1_kpa,p2_kpa,p3_kpa,p4_kpa,p5_kpa,p6_kpa\n";
+const HEADER: &str =
+    "t_s,v1_ul,v2_ul,v3_ul,v4_ul,v5_ul,v6_ul,p1_kpa,p2_kpa,p3_kpa,p4_kpa,p5_kpa,p6_kpa\n";
 const ROW: &str = "0.00,600,600,600,600,600,600,140,140,145,142,145,146\n";
 
 fn estimate(dir: &Path, trial: &Path) -> (Output, PathBuf) {
@@ -65,7 +69,11 @@ fn bad_trial(content: &str, code: i32, expect: &str) {
 #[test]
 fn missing_column() {
     let header = HEADER.replace(",p3_kpa", ",p3");
-    bad_trial(&format!("{header}{ROW}"), 3, "trial.csv:1: missing column 'p3_kpa'");
+    bad_trial(
+        &format!("{header}{ROW}"),
+        3,
+        "trial.csv:1: missing column 'p3_kpa'",
+    );
 }
 
 #[test]
@@ -85,12 +93,20 @@ fn malformed_number_deep_in_a_big_file_names_its_line() {
         text += ROW;
     }
     text += &ROW.replace("600,600,600,600,600,600", "600,600,600,600,600,abc");
-    bad_trial(&text, 3, "trial.csv:50002:7: malformed number 'abc' in column 'v6_ul'");
+    bad_trial(
+        &text,
+        3,
+        "trial.csv:50002:7: malformed number 'abc' in column 'v6_ul'",
+    );
 }
 
 #[test]
 fn not_csv() {
-    bad_trial("\u{0}\u{1}\u{2}binary\u{0}\n\u{3}", 3, "trial.csv:1: not a CSV file");
+    bad_trial(
+        "\u{0}\u{1}\u{2}binary\u{0}\n\u{3}",
+        3,
+        "trial.csv:1: not a CSV file",
+    );
     bad_trial("{\"json\": true}\n", 3, "missing column");
 }
 
@@ -102,7 +118,11 @@ fn empty_file_and_header_only() {
 
 #[test]
 fn row_of_the_wrong_width() {
-    bad_trial(&format!("{HEADER}{ROW}0.02,1,2\n"), 3, "trial.csv:3: row has 3 fields, the header has 13");
+    bad_trial(
+        &format!("{HEADER}{ROW}0.02,1,2\n"),
+        3,
+        "trial.csv:3: row has 3 fields, the header has 13",
+    );
 }
 
 #[test]
@@ -117,7 +137,11 @@ fn missing_file() {
 fn missing_readings_are_faults_not_errors() {
     let dir = tempfile::tempdir().unwrap();
     let gap = ROW.replace(",145,142", ",,142").replace("0.00,", "0.01,");
-    let trial = write(dir.path(), "trial.csv", format!("{HEADER}{ROW}{gap}{ROW}").as_bytes());
+    let trial = write(
+        dir.path(),
+        "trial.csv",
+        format!("{HEADER}{ROW}{gap}{ROW}").as_bytes(),
+    );
     let (out, est) = estimate(dir.path(), &trial);
     assert_eq!(out.status.code(), Some(0), "{out:?}");
     let text = std::fs::read_to_string(est).unwrap();
@@ -134,7 +158,11 @@ fn missing_readings_are_faults_not_errors() {
     assert_eq!(cell(rows[2], "c3"), "", "unknown contact is an empty cell");
     assert_eq!(cell(rows[2], "f3_mn"), "");
     assert_eq!(cell(rows[2], "dx_mm"), "");
-    assert_ne!(cell(rows[2], "f1_mn"), "", "the other actuators are still estimated");
+    assert_ne!(
+        cell(rows[2], "f1_mn"),
+        "",
+        "the other actuators are still estimated"
+    );
     assert_eq!(cell(rows[1], "status"), "ok");
 }
 
@@ -167,11 +195,21 @@ fn truncated_calibration() {
 fn invalid_calibration_names_the_actuator_and_its_line() {
     // Make actuator 3's transmission negative: the file's 3rd [[actuator]].
     let line_of_third = |t: &str| {
-        t.lines().enumerate().filter(|(_, l)| *l == "[[actuator]]").nth(2).unwrap().0 + 1
+        t.lines()
+            .enumerate()
+            .filter(|(_, l)| *l == "[[actuator]]")
+            .nth(2)
+            .unwrap()
+            .0
+            + 1
     };
     bad_calibration(
         |t| {
-            let start = t.match_indices("[actuator.transmission_mn_per_kpa]").nth(2).unwrap().0;
+            let start = t
+                .match_indices("[actuator.transmission_mn_per_kpa]")
+                .nth(2)
+                .unwrap()
+                .0;
             let values = start + t[start..].find("values = [").unwrap() + "values = [".len();
             format!("{}-{}", &t[..values], &t[values..])
         },
@@ -181,7 +219,11 @@ fn invalid_calibration_names_the_actuator_and_its_line() {
     let expected = format!("cal.toml:{}:1:", line_of_third(&good));
     bad_calibration(
         |t| {
-            let start = t.match_indices("[actuator.transmission_mn_per_kpa]").nth(2).unwrap().0;
+            let start = t
+                .match_indices("[actuator.transmission_mn_per_kpa]")
+                .nth(2)
+                .unwrap()
+                .0;
             let values = start + t[start..].find("values = [").unwrap() + "values = [".len();
             format!("{}-{}", &t[..values], &t[values..])
         },
@@ -192,13 +234,20 @@ fn invalid_calibration_names_the_actuator_and_its_line() {
 #[test]
 fn not_a_calibration() {
     bad_calibration(|_| "hello".to_string(), "cal.toml:1:");
-    bad_calibration(|t| t.replace("otosense-calibration/1", "otosense-calibration/9"), "format is");
+    bad_calibration(
+        |t| t.replace("otosense-calibration/1", "otosense-calibration/9"),
+        "format is",
+    );
 }
 
 #[test]
 fn calibrate_refuses_bad_characterisation() {
     let dir = tempfile::tempdir().unwrap();
-    let loading = write(dir.path(), "loading.csv", b"t_s,actuator,volume_ul,pressure_kpa,force_mn\n0,1,300,120,5\n");
+    let loading = write(
+        dir.path(),
+        "loading.csv",
+        b"t_s,actuator,volume_ul,pressure_kpa,force_mn\n0,1,300,120,5\n",
+    );
     let out = otosense(&[
         "calibrate",
         "--inflation",
@@ -218,10 +267,20 @@ fn evaluate_prints_the_contract_json() {
     let trial = sample("trans_2.csv.gz");
     let (out, est) = estimate(dir.path(), Path::new(&trial));
     assert!(out.status.success());
-    let out = otosense(&["evaluate", "--estimates", est.to_str().unwrap(), "--reference", &trial, "--json"]);
+    let out = otosense(&[
+        "evaluate",
+        "--estimates",
+        est.to_str().unwrap(),
+        "--reference",
+        &trial,
+        "--json",
+    ]);
     assert!(out.status.success(), "{out:?}");
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["f1_mn", "f6_mn", "fx_mn", "fy_mn", "tx_nmm", "ty_nmm", "dx_mm", "dy_mm", "thx_deg", "thy_deg"] {
+    for key in [
+        "f1_mn", "f6_mn", "fx_mn", "fy_mn", "tx_nmm", "ty_nmm", "dx_mm", "dy_mm", "thx_deg",
+        "thy_deg",
+    ] {
         assert!(v[key]["mae"].as_f64().unwrap() >= 0.0, "{key}");
         assert!(v[key]["sd"].as_f64().unwrap() >= 0.0, "{key}");
     }
@@ -246,16 +305,34 @@ fn evaluate_splits_a_wrench_when_no_actuator_forces_are_given() {
     let keep: Vec<usize> = (0..full.header.len())
         .filter(|&i| !actuator_force(&full.header.names()[i]))
         .collect();
-    let mut text = keep.iter().map(|&i| full.header.names()[i].as_str()).collect::<Vec<_>>().join(",") + "\n";
+    let mut text = keep
+        .iter()
+        .map(|&i| full.header.names()[i].as_str())
+        .collect::<Vec<_>>()
+        .join(",")
+        + "\n";
     for (_, rec) in &full.rows {
-        let cells: Vec<String> = keep.iter().map(|&i| String::from_utf8_lossy(&rec[i]).to_string()).collect();
+        let cells: Vec<String> = keep
+            .iter()
+            .map(|&i| String::from_utf8_lossy(&rec[i]).to_string())
+            .collect();
         text += &(cells.join(",") + "\n");
     }
     let reduced = write(dir.path(), "reduced.csv", text.as_bytes());
-    let out = otosense(&["evaluate", "--estimates", est.to_str().unwrap(), "--reference", reduced.to_str().unwrap(), "--json"]);
+    let out = otosense(&[
+        "evaluate",
+        "--estimates",
+        est.to_str().unwrap(),
+        "--reference",
+        reduced.to_str().unwrap(),
+        "--json",
+    ]);
     assert!(out.status.success(), "{out:?}");
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert!(v.get("contact_accuracy").is_none(), "no contact reference from a wrench split");
+    assert!(
+        v.get("contact_accuracy").is_none(),
+        "no contact reference from a wrench split"
+    );
     // The minimum-norm split differs from the true forces by the 450 mN preload.
     let f1 = v["f1_mn"]["mae"].as_f64().unwrap();
     assert!(f1 > 300.0 && f1 < 600.0, "{f1}");

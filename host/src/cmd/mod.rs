@@ -3,3 +3,7 @@
 pub mod calibrate;
 pub mod estimate;
 pub mod evaluate;
+pub mod flash;
+pub mod monitor;
+pub mod plot;
+pub mod upload;

@@ -1,0 +1,558 @@
+//! The device loop: one cycle = sample → estimate → alarm → frame.
+//!
+//! [`Device::poll`] does whatever is due now and returns at once; the board
+//! calls it in a tight loop. Each sensor converts on its own clock: when its
+//! ~5 ms conversion is over it is read and restarted at once (one mux select
+//! per sensor per cycle), pump positions are read round-robin in between,
+//! and when every sensor has reported, the cycle's estimate is made, the
+//! alarm driven and the frame queued for the host. Nothing waits: a missing
+//! sensor, a stuck one, a silent pump or an absent host each cost at most a
+//! bounded transaction and show up as a fault that raises the alarm.
+
+use core::{fmt::Write as _, task::Poll};
+
+use embedded_hal::{
+    digital::OutputPin,
+    i2c::{ErrorKind, I2c},
+};
+use embedded_io::{Read, ReadReady, Write, WriteReady};
+use estimator_core::{
+    Calibration, Estimate, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
+    zeroing::AmbientZeroing,
+};
+use protocol::{
+    Deflection, DeviceMessage, EstimateFrame, HostMessage, LogLevel, PROTOCOL_VERSION,
+    RefuseReason, UploadAssembler, Wrench, heapless::String,
+};
+
+use crate::{
+    alarm::{AlarmConfig, AlarmLatch, AlarmOutput},
+    clock::Clock,
+    fault::{Fault, status_word},
+    link::Link,
+    mprls::{self, Conversion, Mprls},
+    tmcl::{PositionPoller, SyringeGeometry, Tmcl},
+};
+
+const _: () = assert!(protocol::MAX_ACTUATORS == MAX_ACTUATORS);
+
+/// Largest postcard encoding of a `Calibration<f32>` (8 actuators, full
+/// curves), with room to spare; a test pins it.
+pub const CALIBRATION_BLOB_MAX: usize = 6144;
+/// Bytes of frames waiting for the host: about 14 estimate frames (70 ms).
+pub const TX_QUEUE: usize = 2048;
+
+/// How the rig is put together and how the loop behaves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeviceConfig<const N: usize> {
+    /// Conversion time and timeout of the pressure sensors.
+    pub sensor_timing: mprls::Timing,
+    /// TMCL module address of the pump controller.
+    pub module_address: u8,
+    /// Motor number on the module of each actuator's pump.
+    pub motors: [u8; N],
+    /// Microsteps to µL, per pump.
+    pub syringes: [SyringeGeometry; N],
+    /// A pump position older than this is stale (µs).
+    pub pump_max_age_us: u64,
+    /// Each TMCL exchange must finish within this (µs).
+    pub pump_timeout_us: u64,
+    /// A cycle ends at the latest this long after the last (µs), reported or not.
+    pub max_cycle_us: u64,
+    /// Estimate settings (threshold, lever, admissible radius, condition bound).
+    pub settings: Settings<f32>,
+    /// Alarm pin level and hysteresis.
+    pub alarm: AlarmConfig,
+    /// Take ambient pressure from the sensors while all volumes are zero at start.
+    pub zero_on_start: bool,
+}
+
+impl<const N: usize> DeviceConfig<N> {
+    /// The paper's rig: motors 0..N on module 1, 50 ms pump staleness.
+    pub fn new(syringes: [SyringeGeometry; N]) -> Self {
+        let mut motors = [0u8; N];
+        for (i, m) in motors.iter_mut().enumerate() {
+            *m = u8::try_from(i).unwrap_or(u8::MAX);
+        }
+        Self {
+            sensor_timing: mprls::Timing::DEFAULT,
+            module_address: crate::tmcl::DEFAULT_MODULE_ADDRESS,
+            motors,
+            syringes,
+            pump_max_age_us: 50_000,
+            pump_timeout_us: 5_000,
+            max_cycle_us: 12_000,
+            settings: Settings::default(),
+            alarm: AlarmConfig::DEFAULT,
+            zero_on_start: true,
+        }
+    }
+}
+
+/// One sensor and where its conversion stands.
+struct Sensor<S> {
+    device: Mprls<S>,
+    conversion: Option<Conversion>,
+    /// This cycle's result: a pressure, or the fault that stands for it.
+    result: Option<Result<f32, Fault>>,
+}
+
+/// What one completed cycle produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cycle {
+    /// Frame sequence number.
+    pub seq: u32,
+    /// Device time at the end of the cycle (µs).
+    pub t_us: u64,
+    /// The volumes and pressures estimated from (NaN: unknown).
+    pub reading: Reading<f32>,
+    /// The estimator's result for them.
+    pub estimate: Estimate<f32>,
+    /// Device faults this cycle.
+    pub faults: Fault,
+    /// The alarm as driven (latched).
+    pub alarm: bool,
+}
+
+/// The rig's device loop over `N` sensors and pumps.
+pub struct Device<S, U, A, L, const N: usize> {
+    sensors: [Sensor<S>; N],
+    tmcl: Tmcl<U>,
+    poller: PositionPoller<N>,
+    pump_failed: [bool; N],
+    output: AlarmOutput<A, L>,
+    latch: AlarmLatch,
+    link: Link<TX_QUEUE>,
+    estimator: Option<Estimator<f32>>,
+    zeroing: AmbientZeroing<f32>,
+    upload: UploadAssembler<CALIBRATION_BLOB_MAX>,
+    config: DeviceConfig<N>,
+    streaming: bool,
+    seq: u32,
+    /// Start of the running cycle; `None` before the first poll.
+    cycle_start_us: Option<u64>,
+    /// Time of the running poll, for messages sent from within it.
+    now_us: u64,
+    reported: Fault,
+}
+
+/// Why a calibration cannot be used on this rig.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CalibrationRefusal {
+    /// The bytes are not a postcard `Calibration<f32>`.
+    Decode,
+    /// It has another number of actuators than the rig.
+    ActuatorCount {
+        /// Actuators in the calibration.
+        found: usize,
+        /// Actuators on the rig.
+        expected: usize,
+    },
+    /// It fails the estimator's checks.
+    Invalid(estimator_core::CalibrationError),
+}
+
+impl core::fmt::Display for CalibrationRefusal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Decode => f.write_str("not a calibration"),
+            Self::ActuatorCount { found, expected } => {
+                write!(f, "{found} actuators, the rig has {expected}")
+            }
+            Self::Invalid(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// Decodes and validates a calibration blob for a rig of `n` actuators.
+pub fn load_calibration(blob: &[u8], n: usize) -> Result<Estimator<f32>, CalibrationRefusal> {
+    let calibration: Calibration<f32> =
+        postcard::from_bytes(blob).map_err(|_| CalibrationRefusal::Decode)?;
+    if calibration.actuators.len() != n {
+        return Err(CalibrationRefusal::ActuatorCount {
+            found: calibration.actuators.len(),
+            expected: n,
+        });
+    }
+    Estimator::new(calibration).map_err(CalibrationRefusal::Invalid)
+}
+
+/// The fault a sensor error stands for.
+fn sensor_fault<E: embedded_hal::i2c::Error>(error: &mprls::Error<E>) -> Fault {
+    match error {
+        mprls::Error::I2c(e) if matches!(e.kind(), ErrorKind::NoAcknowledge(_)) => {
+            Fault::SENSOR_MISSING
+        }
+        mprls::Error::I2c(_) => Fault::BUS_ERROR,
+        mprls::Error::NotPowered(_)
+        | mprls::Error::MemoryIntegrity(_)
+        | mprls::Error::MathSaturation(_) => Fault::SENSOR_ERROR,
+        mprls::Error::Busy(_) | mprls::Error::Timeout => Fault::SENSOR_TIMEOUT,
+    }
+}
+
+impl<S, U, A, L, const N: usize> Device<S, U, A, L, N>
+where
+    S: I2c,
+    U: Read + Write + ReadReady + WriteReady,
+    A: OutputPin,
+    L: OutputPin,
+{
+    /// Takes the rig's parts; `calibration` is the compiled-in default
+    /// (postcard `Calibration<f32>`), replaced by an upload. The alarm is
+    /// raised from this moment until a cycle proves it safe.
+    pub fn new(
+        sensors: [Mprls<S>; N],
+        serial: U,
+        output: AlarmOutput<A, L>,
+        config: DeviceConfig<N>,
+        calibration: &[u8],
+    ) -> Self {
+        let mut device = Self {
+            sensors: sensors.map(|device| Sensor {
+                device,
+                conversion: None,
+                result: None,
+            }),
+            tmcl: Tmcl::new(serial, config.pump_timeout_us),
+            poller: PositionPoller::new(config.module_address, config.motors),
+            pump_failed: [false; N],
+            output,
+            latch: AlarmLatch::default(),
+            link: Link::default(),
+            estimator: None,
+            zeroing: AmbientZeroing::default(),
+            upload: UploadAssembler::new(),
+            config,
+            streaming: false,
+            seq: 0,
+            cycle_start_us: None,
+            now_us: 0,
+            reported: Fault::empty(),
+        };
+        match load_calibration(calibration, N) {
+            Ok(estimator) => device.estimator = Some(estimator),
+            Err(e) => device.log(
+                LogLevel::Error,
+                format_args!("default calibration refused: {e}"),
+            ),
+        }
+        device
+    }
+
+    /// Does what is due now: host messages, pump exchanges, sensor reads
+    /// and restarts, and, once every sensor has reported, the cycle.
+    pub fn poll<C: Clock, P>(&mut self, clock: &C, host: &mut P) -> Option<Cycle>
+    where
+        P: Read + ReadReady + Write + WriteReady,
+    {
+        let now = clock.now_us();
+        self.now_us = now;
+        while let Some(message) = self.link.poll_message(host) {
+            self.handle(message);
+        }
+        match self.poller.step(&mut self.tmcl, now) {
+            Ok(Some(pump)) => {
+                if let Some(f) = self.pump_failed.get_mut(pump) {
+                    *f = false;
+                }
+            }
+            Ok(None) => {}
+            Err(e) => {
+                if let Some(f) = self.pump_failed.get_mut(e.pump) {
+                    *f = true;
+                }
+            }
+        }
+        for sensor in &mut self.sensors {
+            poll_sensor(sensor, clock, self.config.sensor_timing);
+        }
+        let now = clock.now_us();
+        let elapsed = now.saturating_sub(*self.cycle_start_us.get_or_insert(now));
+        let all_reported = self.sensors.iter().all(|s| s.result.is_some());
+        let min_cycle = self.config.sensor_timing.ready_after_us;
+        let cycle = if (all_reported && elapsed >= min_cycle) || elapsed >= self.config.max_cycle_us
+        {
+            Some(self.finish_cycle(now))
+        } else {
+            None
+        };
+        self.link.flush(host);
+        cycle
+    }
+
+    /// Ends the cycle: reading, estimate, alarm, frame.
+    fn finish_cycle(&mut self, now: u64) -> Cycle {
+        self.cycle_start_us = Some(now);
+        let mut faults = Fault::empty();
+        let mut reading = Reading::default();
+        for (sensor, p) in self
+            .sensors
+            .iter_mut()
+            .zip(reading.pressures_kpa.iter_mut())
+        {
+            match sensor.result.take() {
+                Some(Ok(kpa)) => *p = kpa,
+                Some(Err(fault)) => faults |= fault,
+                None => faults |= Fault::SENSOR_TIMEOUT,
+            }
+        }
+        let pumps = self.poller.positions().iter().zip(&self.config.syringes);
+        let pumps = pumps
+            .zip(&self.pump_failed)
+            .zip(reading.volumes_ul.iter_mut());
+        for (((position, syringe), &failed), volume) in pumps {
+            if let Some(p) = position {
+                *volume = syringe.volume_ul(p.microsteps);
+            }
+            let age_ok = |p: &crate::tmcl::Position| {
+                now.saturating_sub(p.read_at_us) <= self.config.pump_max_age_us
+            };
+            if !position.as_ref().is_some_and(age_ok) {
+                faults |= Fault::PUMP_STALE;
+            }
+            if failed {
+                faults |= Fault::PUMP_ERROR;
+            }
+        }
+        let estimate = match &mut self.estimator {
+            Some(estimator) => {
+                if self.config.zero_on_start && self.zeroing.push(estimator.calibration(), &reading)
+                {
+                    let ambient = self.zeroing.ambient_kpa(estimator.calibration());
+                    estimator.set_ambient_kpa(&ambient);
+                }
+                estimator.step(&self.config.settings, &reading)
+            }
+            None => {
+                faults |= Fault::NO_CALIBRATION;
+                Estimate::unknown(Status::empty())
+            }
+        };
+        let verdict = estimate.alarm || !faults.is_empty();
+        let radius = self.config.settings.admissible_radius_mm;
+        let alarm = self
+            .latch
+            .update(verdict, estimate.tip_mm, radius, &self.config.alarm);
+        self.output.set(alarm);
+        let status = status_word(estimate.status, faults);
+        if faults != self.reported {
+            let (raised, cleared) = (faults - self.reported, self.reported - faults);
+            self.link.send(&DeviceMessage::Fault {
+                t_us: now,
+                raised: raised.bits(),
+                cleared: cleared.bits(),
+                status,
+            });
+            self.reported = faults;
+        }
+        let cycle = Cycle {
+            seq: self.seq,
+            t_us: now,
+            reading,
+            estimate,
+            faults,
+            alarm,
+        };
+        if self.streaming {
+            let frame = self.frame(&cycle, status);
+            self.link.send(&DeviceMessage::Estimate(frame));
+        }
+        self.seq = self.seq.wrapping_add(1);
+        cycle
+    }
+
+    fn frame(&self, cycle: &Cycle, status: u32) -> EstimateFrame {
+        let e = &cycle.estimate;
+        let take = |values: &[f32; MAX_ACTUATORS]| values.iter().take(N).copied().collect();
+        EstimateFrame {
+            seq: cycle.seq,
+            t_us: cycle.t_us,
+            volumes_ul: take(&cycle.reading.volumes_ul),
+            pressures_kpa: take(&cycle.reading.pressures_kpa),
+            contact: e.contact,
+            forces_mn: take(&e.forces_mn),
+            wrench: Wrench {
+                fx_mn: e.wrench.fx_mn,
+                fy_mn: e.wrench.fy_mn,
+                tx_nmm: e.wrench.tx_nmm,
+                ty_nmm: e.wrench.ty_nmm,
+            },
+            deflection: Deflection {
+                dx_mm: e.deflection.dx_mm,
+                dy_mm: e.deflection.dy_mm,
+                thx_rad: e.deflection.thx_rad,
+                thy_rad: e.deflection.thy_rad,
+            },
+            tip_mm: e.tip_mm,
+            alarm: cycle.alarm,
+            status,
+            frames_dropped: self.link.dropped(),
+        }
+    }
+
+    fn handle(&mut self, message: HostMessage) {
+        match message {
+            HostMessage::Hello => self.hello(),
+            HostMessage::Ping { nonce } => {
+                self.link.send(&DeviceMessage::Pong { nonce });
+            }
+            HostMessage::StartStream => {
+                self.streaming = true;
+                self.hello();
+            }
+            HostMessage::StopStream => self.streaming = false,
+            HostMessage::SetSettings(s) => {
+                let settings = Settings {
+                    contact_threshold_mn: s.contact_threshold_mn,
+                    lever_mm: s.lever_mm,
+                    admissible_radius_mm: s.admissible_radius_mm,
+                    max_condition: self.config.settings.max_condition,
+                };
+                let margin_ok =
+                    s.alarm_clear_margin_mm.is_finite() && s.alarm_clear_margin_mm >= 0.0;
+                match settings.validate() {
+                    Ok(()) if margin_ok => {
+                        self.config.settings = settings;
+                        self.config.alarm.clear_margin_mm = s.alarm_clear_margin_mm;
+                        self.link.send(&DeviceMessage::SettingsAck);
+                    }
+                    Ok(()) => self.log(
+                        LogLevel::Error,
+                        format_args!("settings refused: alarm clear margin must be ≥ 0 mm"),
+                    ),
+                    Err(e) => self.log(LogLevel::Error, format_args!("settings refused: {e}")),
+                }
+            }
+            HostMessage::CalibrationBegin { total_len, crc32 } => {
+                if let Err(reason) = self.upload.begin(total_len, crc32) {
+                    self.link
+                        .send(&DeviceMessage::CalibrationRefused { reason });
+                }
+            }
+            HostMessage::CalibrationChunk { offset, data } => {
+                if let Err(reason) = self.upload.chunk(offset, &data) {
+                    self.link
+                        .send(&DeviceMessage::CalibrationRefused { reason });
+                }
+            }
+            HostMessage::CalibrationCommit => self.commit_upload(),
+        }
+    }
+
+    fn commit_upload(&mut self) {
+        let result = self.upload.commit().map(|blob| load_calibration(blob, N));
+        let reply = match result {
+            Err(reason) => DeviceMessage::CalibrationRefused { reason },
+            Ok(Err(refusal)) => {
+                let mut detail = String::new();
+                // Truncated to fit: the reason's start says enough.
+                let _ = write!(Truncating(&mut detail), "{refusal}");
+                let reason = match refusal {
+                    CalibrationRefusal::Decode => RefuseReason::DecodeFailed,
+                    _ => RefuseReason::InvalidCalibration(detail),
+                };
+                DeviceMessage::CalibrationRefused { reason }
+            }
+            Ok(Ok(estimator)) => {
+                let id = estimator.calibration().id;
+                let mut estimator = estimator;
+                if let Some(old) = &self.estimator {
+                    // Keep the ambient found at start; it belongs to the sensors.
+                    if !self.zeroing.is_leading() {
+                        estimator.set_ambient_kpa(&self.zeroing.ambient_kpa(old.calibration()));
+                    }
+                }
+                self.estimator = Some(estimator);
+                self.log(LogLevel::Info, format_args!("calibration {id:08x} loaded"));
+                DeviceMessage::CalibrationAck { id }
+            }
+        };
+        self.link.send(&reply);
+    }
+
+    fn hello(&mut self) {
+        let mut firmware_version = String::new();
+        let _ = firmware_version.push_str(env!("CARGO_PKG_VERSION"));
+        let calibration_id = self.estimator.as_ref().map_or(0, |e| e.calibration().id);
+        self.link.send(&DeviceMessage::Hello {
+            protocol_version: PROTOCOL_VERSION,
+            firmware_version,
+            calibration_id,
+            n_actuators: u8::try_from(N).unwrap_or(u8::MAX),
+        });
+    }
+
+    /// Queues a log line for the host (truncated to fit).
+    pub fn log(&mut self, level: LogLevel, args: core::fmt::Arguments) {
+        let mut text = String::new();
+        let _ = Truncating(&mut text).write_fmt(args);
+        self.link.send(&DeviceMessage::Log {
+            t_us: self.now_us,
+            level,
+            text,
+        });
+    }
+
+    /// The calibration in use, if any.
+    pub fn calibration(&self) -> Option<&Calibration<f32>> {
+        self.estimator.as_ref().map(|e| e.calibration())
+    }
+
+    /// Whether frames are being sent.
+    pub fn is_streaming(&self) -> bool {
+        self.streaming
+    }
+
+    /// Messages the host did not take in time, since start.
+    pub fn frames_dropped(&self) -> u32 {
+        self.link.dropped()
+    }
+
+    /// Gives the parts back.
+    pub fn release(self) -> ([Mprls<S>; N], U, AlarmOutput<A, L>) {
+        (
+            self.sensors.map(|s| s.device),
+            self.tmcl.release(),
+            self.output,
+        )
+    }
+}
+
+/// Moves one sensor on: reads a finished conversion and starts the next at
+/// once; a missing sensor is tried again once per cycle.
+fn poll_sensor<S: I2c, C: Clock>(sensor: &mut Sensor<S>, clock: &C, timing: mprls::Timing) {
+    if sensor.result.is_some() {
+        // Reported this cycle; its next conversion (if any) belongs to the next.
+        return;
+    }
+    if let Some(conversion) = &sensor.conversion {
+        let Poll::Ready(result) = conversion.poll(&mut sensor.device, clock, None) else {
+            return;
+        };
+        sensor.result = Some(result.map(|s| s.pressure_kpa).map_err(|e| sensor_fault(&e)));
+    }
+    match Conversion::start(&mut sensor.device, clock, timing) {
+        Ok(conversion) => sensor.conversion = Some(conversion),
+        Err(e) => {
+            sensor.conversion = None;
+            // A sensor that was read but will not restart reports its reading
+            // now and its absence next cycle.
+            sensor.result.get_or_insert(Err(sensor_fault(&e)));
+        }
+    }
+}
+
+/// Writes into a fixed string, dropping what does not fit.
+struct Truncating<'a, const N: usize>(&'a mut String<N>);
+
+impl<const N: usize> core::fmt::Write for Truncating<'_, N> {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        for c in s.chars() {
+            if self.0.push(c).is_err() {
+                break;
+            }
+        }
+        Ok(())
+    }
+}

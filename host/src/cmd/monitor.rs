@@ -1,0 +1,429 @@
+//! `otosense monitor`: read the device's stream, show it, record it, and
+//! keep going through unplugs, garbage and Ctrl-C. Everything that can be
+//! is in [`crate::monitor`]; this is the loop that ties the port, the
+//! terminal, the files and the clock together.
+
+use std::{
+    io::{ErrorKind, IsTerminal, Read},
+    path::PathBuf,
+    sync::{
+        OnceLock,
+        atomic::{AtomicBool, Ordering},
+    },
+    time::{Duration, Instant, SystemTime, UNIX_EPOCH},
+};
+
+use protocol::{DeviceMessage, HostMessage};
+use ratatui::{
+    DefaultTerminal,
+    crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers},
+};
+use serialport::SerialPort;
+
+use crate::{
+    error::{Error, Result},
+    monitor::{
+        Session,
+        csv_log::CsvLog,
+        dashboard::{self, View},
+        headless,
+        link::{self, Target},
+        mcap_log::McapLog,
+        state::Connection,
+    },
+};
+
+/// How often a lost port is looked for again.
+const RETRY_EVERY: Duration = Duration::from_millis(500);
+/// How often the device is asked again for its `Hello` until it answers.
+const HELLO_EVERY: Duration = Duration::from_secs(1);
+/// Dashboard redraws at most this often (about 25 per second).
+const REDRAW_EVERY: Duration = Duration::from_millis(40);
+/// Status lines, and MCAP chunks closed, this often.
+const TICK_EVERY: Duration = Duration::from_secs(1);
+/// Pause between polls while there is no port to read.
+const IDLE: Duration = Duration::from_millis(20);
+
+/// `monitor`'s flags.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// The port; the Teensy (by USB ids) when `None`.
+    pub port: Option<String>,
+    /// The estimates log (CSV).
+    pub log: Option<PathBuf>,
+    /// The MCAP recording.
+    pub mcap: Option<PathBuf>,
+    /// Status lines instead of the dashboard.
+    pub headless: bool,
+    /// Stop after this long.
+    pub duration: Option<Duration>,
+    /// Baud rate (USB CDC and ptys ignore it).
+    pub baud: u32,
+}
+
+/// Runs `monitor` until Ctrl-C, `q`, or the end of `--duration`.
+pub fn run(options: &Options) -> Result<()> {
+    let started = Instant::now();
+    let stop = stop_flag()?;
+    stop.store(false, Ordering::SeqCst);
+    let mut recorder = Recorder::open(options)?;
+    let target = Target::new(options.port.as_deref());
+    let path = target.resolve()?;
+    let port = link::open(&path, options.baud)?;
+    let mut monitor = Monitor {
+        session: Session::new(),
+        target,
+        baud: options.baud,
+        port: None,
+        path: path.clone(),
+        hello_asked: None,
+        last_attempt: started,
+        started,
+    };
+    let mut screen = Screen::new(options.headless, recorder.files());
+    monitor.connected(port, &mut screen);
+    let deadline = options.duration.map(|d| started + d);
+    let result = monitor.run(&mut recorder, &mut screen, stop, deadline);
+    screen.restore();
+    let finished = recorder.finish();
+    eprintln!(
+        "monitor: {}",
+        monitor
+            .session
+            .state
+            .summary(started.elapsed().as_secs_f64())
+    );
+    result.and(finished)
+}
+
+/// Ctrl-C (and SIGTERM) raise this flag; the loop then ends cleanly.
+fn stop_flag() -> Result<&'static AtomicBool> {
+    static STOP: AtomicBool = AtomicBool::new(false);
+    static INSTALLED: OnceLock<std::result::Result<(), String>> = OnceLock::new();
+    INSTALLED
+        .get_or_init(|| {
+            ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst)).map_err(|e| e.to_string())
+        })
+        .clone()
+        .map_err(|e| Error::Device(format!("cannot catch Ctrl-C: {e}")))?;
+    Ok(&STOP)
+}
+
+/// The files being written.
+struct Recorder {
+    csv: Option<CsvLog>,
+    mcap: Option<McapLog>,
+    names: Vec<String>,
+}
+
+impl Recorder {
+    fn open(options: &Options) -> Result<Self> {
+        let csv = options.log.as_deref().map(CsvLog::create).transpose()?;
+        let mcap = options.mcap.as_deref().map(McapLog::create).transpose()?;
+        let names = [&options.log, &options.mcap]
+            .into_iter()
+            .flatten()
+            .map(|p| p.display().to_string())
+            .collect();
+        Ok(Self { csv, mcap, names })
+    }
+
+    fn files(&self) -> Vec<String> {
+        self.names.clone()
+    }
+
+    fn record(&mut self, message: &DeviceMessage, received_ns: u64) -> Result<()> {
+        if let Some(csv) = &mut self.csv {
+            match message {
+                DeviceMessage::Hello { n_actuators, .. } => {
+                    csv.set_actuators(usize::from(*n_actuators))?
+                }
+                DeviceMessage::Estimate(frame) => csv.write(frame)?,
+                _ => {}
+            }
+        }
+        match &mut self.mcap {
+            Some(mcap) => mcap.write(message, received_ns),
+            None => Ok(()),
+        }
+    }
+
+    /// After each read: the CSV is complete up to the last frame received.
+    fn flush_csv(&mut self) -> Result<()> {
+        self.csv.as_mut().map_or(Ok(()), CsvLog::flush)
+    }
+
+    fn flush_mcap(&mut self) -> Result<()> {
+        self.mcap.as_mut().map_or(Ok(()), McapLog::flush)
+    }
+
+    fn finish(self) -> Result<()> {
+        let csv = self.csv.map_or(Ok(()), |mut c| c.flush());
+        let mcap = self.mcap.map_or(Ok(()), McapLog::finish);
+        csv.and(mcap)
+    }
+}
+
+/// The dashboard, or status lines.
+enum Screen {
+    Dashboard {
+        terminal: DefaultTerminal,
+        drawn: Option<Instant>,
+        files: Vec<String>,
+        notice: String,
+    },
+    Headless {
+        next_line: Option<Instant>,
+    },
+}
+
+impl Screen {
+    /// The dashboard if asked for and stdout is a terminal; else status lines.
+    fn new(headless: bool, files: Vec<String>) -> Self {
+        if !headless && std::io::stdout().is_terminal() {
+            match ratatui::try_init() {
+                Ok(terminal) => {
+                    return Self::Dashboard {
+                        terminal,
+                        drawn: None,
+                        files,
+                        notice: String::new(),
+                    };
+                }
+                Err(e) => {
+                    ratatui::restore();
+                    eprintln!("monitor: no dashboard ({e}); printing status lines");
+                }
+            }
+        }
+        Self::Headless { next_line: None }
+    }
+
+    /// Something happened that the user should know.
+    fn notice(&mut self, text: String) {
+        match self {
+            Self::Dashboard { notice, .. } => *notice = text,
+            Self::Headless { .. } => eprintln!("monitor: {text}"),
+        }
+    }
+
+    /// Shows the state if it is time to; returns whether the user asked to quit.
+    fn tick(&mut self, session: &Session, started: Instant, wait: Duration) -> bool {
+        let now = Instant::now();
+        match self {
+            Self::Dashboard {
+                terminal,
+                drawn,
+                files,
+                notice,
+            } => {
+                let mut quit = false;
+                while event::poll(wait).unwrap_or(false) {
+                    if let Ok(Event::Key(key)) = event::read()
+                        && key.kind == KeyEventKind::Press
+                    {
+                        let ctrl_c = key.code == KeyCode::Char('c')
+                            && key.modifiers.contains(KeyModifiers::CONTROL);
+                        quit |= ctrl_c || matches!(key.code, KeyCode::Char('q') | KeyCode::Esc);
+                    }
+                    if quit {
+                        break;
+                    }
+                }
+                if drawn.is_none_or(|t| now.duration_since(t) >= REDRAW_EVERY) {
+                    *drawn = Some(now);
+                    let view = View {
+                        now,
+                        elapsed: now.duration_since(started),
+                        recording: files,
+                        notice,
+                    };
+                    // A failed draw (terminal gone) must not stop the recording.
+                    let _ = terminal.draw(|f| dashboard::render(f, &session.state, &view));
+                }
+                quit
+            }
+            Self::Headless { next_line } => {
+                std::thread::sleep(wait);
+                let due = next_line.get_or_insert(started + TICK_EVERY);
+                if now >= *due {
+                    *due += TICK_EVERY;
+                    println!(
+                        "{}",
+                        headless::status_line(&session.state, now, now.duration_since(started))
+                    );
+                }
+                false
+            }
+        }
+    }
+
+    fn restore(&mut self) {
+        if let Self::Dashboard { .. } = self {
+            ratatui::restore();
+        }
+    }
+}
+
+/// The link and what is known about it.
+struct Monitor {
+    session: Session,
+    target: Target,
+    baud: u32,
+    port: Option<Box<dyn SerialPort>>,
+    path: String,
+    /// When `Hello` was last asked for, until the device answers.
+    hello_asked: Option<Instant>,
+    last_attempt: Instant,
+    started: Instant,
+}
+
+impl Monitor {
+    fn run(
+        &mut self,
+        recorder: &mut Recorder,
+        screen: &mut Screen,
+        stop: &AtomicBool,
+        deadline: Option<Instant>,
+    ) -> Result<()> {
+        let mut buf = [0u8; 4096];
+        let mut next_tick = self.started + TICK_EVERY;
+        loop {
+            if stop.load(Ordering::SeqCst) || deadline.is_some_and(|d| Instant::now() >= d) {
+                return Ok(());
+            }
+            let mut wait = Duration::ZERO;
+            match self.port.as_mut().map(|p| p.read(&mut buf)) {
+                Some(Ok(0)) => self.disconnected("end of stream".to_string(), screen),
+                Some(Ok(n)) => self.received(&buf[..n], recorder, screen)?,
+                Some(Err(e)) if is_quiet(&e) => {}
+                Some(Err(e)) => self.disconnected(e.to_string(), screen),
+                None => {
+                    wait = IDLE;
+                    self.reconnect(screen);
+                }
+            }
+            self.ask_hello(screen);
+            if screen.tick(&self.session, self.started, wait) {
+                return Ok(());
+            }
+            let now = Instant::now();
+            if now >= next_tick {
+                next_tick = now + TICK_EVERY;
+                recorder.flush_mcap()?;
+            }
+        }
+    }
+
+    fn received(
+        &mut self,
+        bytes: &[u8],
+        recorder: &mut Recorder,
+        screen: &mut Screen,
+    ) -> Result<()> {
+        let received_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+        for message in self.session.push(bytes, Instant::now()) {
+            recorder.record(&message, received_ns)?;
+            match &message {
+                DeviceMessage::Hello {
+                    protocol_version,
+                    firmware_version,
+                    calibration_id,
+                    n_actuators,
+                } => {
+                    link::check_version(*protocol_version)?;
+                    if self.hello_asked.take().is_some() {
+                        screen.notice(format!(
+                            "{}: firmware {firmware_version}, calibration {calibration_id}, \
+                             {n_actuators} actuators",
+                            self.path
+                        ));
+                    }
+                }
+                DeviceMessage::Log { level, text, .. } => {
+                    if let Screen::Headless { .. } = screen {
+                        let level = format!("{level:?}").to_lowercase();
+                        eprintln!("device {level}: {text}");
+                    }
+                }
+                _ => {}
+            }
+        }
+        recorder.flush_csv()
+    }
+
+    fn connected(&mut self, mut port: Box<dyn SerialPort>, screen: &mut Screen) {
+        let greeting = [HostMessage::Hello, HostMessage::StartStream];
+        if let Err(e) = link::send(&mut port, &greeting) {
+            self.port = Some(port);
+            self.disconnected(format!("cannot write: {e}"), screen);
+            return;
+        }
+        self.hello_asked = Some(Instant::now());
+        let state = &mut self.session.state;
+        if state.connection.is_some() {
+            state.reconnects += 1;
+            screen.notice(format!("reconnected to {}", self.path));
+        } else {
+            screen.notice(format!("connected to {}", self.path));
+        }
+        state.connection = Some(Connection::Connected(self.path.clone()));
+        self.port = Some(port);
+    }
+
+    fn disconnected(&mut self, why: String, screen: &mut Screen) {
+        if self.port.take().is_none() {
+            return;
+        }
+        self.session.cut(Instant::now());
+        self.session.state.connection = Some(Connection::Disconnected(self.path.clone()));
+        self.last_attempt = Instant::now();
+        screen.notice(format!(
+            "disconnected from {} ({why}); retrying every {} s",
+            self.path,
+            RETRY_EVERY.as_secs_f64()
+        ));
+    }
+
+    fn reconnect(&mut self, screen: &mut Screen) {
+        let now = Instant::now();
+        if now.duration_since(self.last_attempt) < RETRY_EVERY {
+            return;
+        }
+        self.last_attempt = now;
+        let Ok(path) = self.target.resolve() else {
+            return;
+        };
+        if let Ok(port) = link::open(&path, self.baud) {
+            self.path = path;
+            self.connected(port, screen);
+        }
+    }
+
+    /// Asks again for a `Hello` the device has not sent (lost, or sent
+    /// before the port was open).
+    fn ask_hello(&mut self, screen: &mut Screen) {
+        let Some(asked) = self.hello_asked else {
+            return;
+        };
+        if asked.elapsed() < HELLO_EVERY {
+            return;
+        }
+        if let Some(port) = self.port.as_mut() {
+            match link::send(port, &[HostMessage::Hello, HostMessage::StartStream]) {
+                Ok(()) => self.hello_asked = Some(Instant::now()),
+                Err(e) => self.disconnected(format!("cannot write: {e}"), screen),
+            }
+        }
+    }
+}
+
+/// Read errors that only mean "nothing yet".
+fn is_quiet(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        ErrorKind::TimedOut | ErrorKind::WouldBlock | ErrorKind::Interrupted
+    )
+}

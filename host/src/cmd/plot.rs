@@ -1,0 +1,387 @@
+//! `otosense plot`: estimates against reference over time, as in the
+//! paper's Figs. 8, 10 and 11. One panel per quantity, x quantities on the
+//! left and y on the right, alarm periods shaded. Drawn with plotters'
+//! bitmap backend and the DejaVu Sans font shipped in `host/assets`, so it
+//! needs no system fonts.
+
+use std::path::Path;
+
+use estimator_core::{estimate::DEFAULT_LEVER_MM, tip_mm};
+use nalgebra::Vector4;
+use plotters::{
+    coord::Shift,
+    prelude::*,
+    style::{FontStyle, register_font},
+};
+
+use crate::{
+    error::{Error, Result},
+    table::Table,
+};
+
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+const FAMILY: &str = "sans-serif";
+
+/// Default figure: this wide, and this tall per row of panels, plus a title band.
+const WIDTH: u32 = 1600;
+const ROW_HEIGHT: u32 = 300;
+const TITLE_HEIGHT: u32 = 70;
+
+const ESTIMATE_COLOR: RGBColor = RGBColor(31, 119, 180);
+const REFERENCE_COLOR: RGBColor = RGBColor(255, 150, 50);
+const ALARM_COLOR: RGBColor = RGBColor(214, 39, 40);
+
+/// A column of samples: `(t_s, value)`, `None` where the cell is empty.
+type Series = Vec<(f64, Option<f64>)>;
+
+/// One panel: what it shows and its two curves.
+struct Panel {
+    label: String,
+    unit: &'static str,
+    estimate: Series,
+    reference: Option<Series>,
+}
+
+/// Plots `estimates` (and `reference`) into the PNG `output`; `size` is
+/// `(width, height)` in pixels, by default as tall as the panels need.
+pub fn run(
+    estimates: &Path,
+    reference: Option<&Path>,
+    output: &Path,
+    size: Option<(u32, u32)>,
+) -> Result<()> {
+    let est = Table::read(estimates)?;
+    let refr = reference.map(Table::read).transpose()?;
+    let panels = panels(&est, refr.as_ref())?;
+    let alarms = alarm_spans(&est)?;
+    let rows: u32 = groups(&panels)
+        .iter()
+        .map(|g| g.len().div_ceil(2) as u32)
+        .sum();
+    let (width, height) = size.unwrap_or((WIDTH, TITLE_HEIGHT + rows * ROW_HEIGHT));
+    let title = match reference {
+        Some(r) => format!("{} against {}", file_name(estimates), file_name(r)),
+        None => file_name(estimates),
+    };
+    draw(
+        output,
+        (width, height),
+        &title,
+        &panels,
+        &alarms,
+        refr.is_some(),
+    )
+    .map_err(|e| Error::io(output, std::io::Error::other(format!("cannot draw: {e}"))))
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+/// Quantities in panel order with their units: actuator forces, then the
+/// task-space pairs, then the tip.
+fn quantities(n: usize) -> Vec<(String, String, &'static str)> {
+    let mut q: Vec<(String, String, &'static str)> = (1..=n)
+        .map(|i| (format!("f{i}_mn"), format!("f{i}"), "mN"))
+        .collect();
+    for (column, label, unit) in [
+        ("fx_mn", "fx", "mN"),
+        ("fy_mn", "fy", "mN"),
+        ("tx_nmm", "τx", "N·mm"),
+        ("ty_nmm", "τy", "N·mm"),
+        ("dx_mm", "dx", "mm"),
+        ("dy_mm", "dy", "mm"),
+        ("thx_deg", "θx", "°"),
+        ("thy_deg", "θy", "°"),
+        ("tip_mm", "tip", "mm"),
+    ] {
+        q.push((column.to_string(), label.to_string(), unit));
+    }
+    q
+}
+
+fn series(table: &Table, column: &str) -> Result<Option<Series>> {
+    let Some(field) = table.header.find(column) else {
+        return Ok(None);
+    };
+    let t = table.header.require("t_s")?;
+    (0..table.rows.len())
+        .map(|r| Ok((table.number(r, t)?, table.cell(r, field)?)))
+        .collect::<Result<_>>()
+        .map(Some)
+}
+
+/// The reference tip deflection, from the reference deflection (§2).
+fn reference_tip(table: &Table) -> Result<Option<Series>> {
+    let mut columns = Vec::new();
+    for name in ["dx_mm", "dy_mm", "thx_deg", "thy_deg"] {
+        match series(table, name)? {
+            Some(s) => columns.push(s),
+            None => return Ok(None),
+        }
+    }
+    let tip = (0..table.rows.len())
+        .map(|r| {
+            let value = |c: usize| columns[c][r].1;
+            let u = (|| {
+                Some(Vector4::new(
+                    value(0)?,
+                    value(1)?,
+                    value(2)?.to_radians(),
+                    value(3)?.to_radians(),
+                ))
+            })();
+            (columns[0][r].0, u.map(|u| tip_mm(&u, DEFAULT_LEVER_MM)))
+        })
+        .collect();
+    Ok(Some(tip))
+}
+
+/// Every quantity of the estimates, or, given a reference, those the
+/// reference has too.
+fn panels(est: &Table, refr: Option<&Table>) -> Result<Vec<Panel>> {
+    let n = est.header.actuator_columns().max(
+        (1..)
+            .take_while(|i| est.header.find(&format!("f{i}_mn")).is_some())
+            .count(),
+    );
+    let mut panels = Vec::new();
+    for (column, label, unit) in quantities(n) {
+        let Some(estimate) = series(est, &column)? else {
+            continue;
+        };
+        let reference = match refr {
+            Some(r) if column == "tip_mm" => reference_tip(r)?,
+            Some(r) => series(r, &column)?,
+            None => None,
+        };
+        if refr.is_some() && reference.is_none() {
+            continue;
+        }
+        panels.push(Panel {
+            label,
+            unit,
+            estimate,
+            reference,
+        });
+    }
+    if panels.is_empty() {
+        let message = match refr {
+            Some(r) => format!(
+                "no quantity in common with the reference {}",
+                r.path.display()
+            ),
+            None => "no estimate columns (f1_mn.., fx_mn.., dx_mm.., tip_mm)".to_string(),
+        };
+        return Err(Error::input(&est.path, Some(1), None, message));
+    }
+    Ok(panels)
+}
+
+/// Panels that share rows: forces, then each x/y pair, then the tip.
+fn groups(panels: &[Panel]) -> Vec<&[Panel]> {
+    let group = |p: &Panel| match p.label.as_str() {
+        "fx" | "fy" => 1,
+        "τx" | "τy" => 2,
+        "dx" | "dy" => 3,
+        "θx" | "θy" => 4,
+        "tip" => 5,
+        _ => 0,
+    };
+    panels.chunk_by(|a, b| group(a) == group(b)).collect()
+}
+
+/// The times the alarm was up: `[start, end)` of each run of alarmed rows.
+fn alarm_spans(est: &Table) -> Result<Vec<(f64, f64)>> {
+    let Some(alarm) = series(est, "alarm")? else {
+        return Ok(Vec::new());
+    };
+    let mut spans = Vec::new();
+    let mut start = None;
+    for &(t, a) in &alarm {
+        match (a.is_some_and(|a| a > 0.5), start) {
+            (true, None) => start = Some(t),
+            (false, Some(s)) => {
+                spans.push((s, t));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let (Some(s), Some(&(end, _))) = (start, alarm.last()) {
+        spans.push((s, end));
+    }
+    Ok(spans)
+}
+
+type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+fn draw(
+    output: &Path,
+    size: (u32, u32),
+    title: &str,
+    panels: &[Panel],
+    alarms: &[(f64, f64)],
+    with_reference: bool,
+) -> DrawResult {
+    register_font(FAMILY, FontStyle::Normal, FONT).map_err(|_| "the shipped font is invalid")?;
+    let root = BitMapBackend::new(output, size).into_drawing_area();
+    root.fill(&WHITE)?;
+    let title_height = TITLE_HEIGHT.min(size.1 / 4);
+    let (head, body) = root.split_vertically(title_height);
+    legend(&head, title, with_reference, !alarms.is_empty())?;
+
+    let groups = groups(panels);
+    let rows: usize = groups.iter().map(|g| g.len().div_ceil(2)).sum();
+    let cells = body.split_evenly((rows.max(1), 2));
+    let mut cell = cells.iter();
+    for group in groups {
+        for pair in group.chunks(2) {
+            for slot in 0..2 {
+                let Some(area) = cell.next() else { break };
+                if let Some(panel) = pair.get(slot) {
+                    draw_panel(area, panel, alarms)?;
+                }
+            }
+        }
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// The title and a legend of the line styles, across the top.
+fn legend(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    title: &str,
+    reference: bool,
+    alarms: bool,
+) -> DrawResult {
+    let (w, h) = area.dim_in_pixel();
+    let (w, h) = (w as i32, h as i32);
+    let text = |size: f64| (FAMILY, size).into_font().color(&BLACK);
+    area.draw(&Text::new(title.to_string(), (30, h / 2 - 14), text(26.0)))?;
+    let mut x = w - 30;
+    let mut items = vec![("estimate", ShapeStyle::from(ESTIMATE_COLOR).stroke_width(3))];
+    if reference {
+        items.push((
+            "reference",
+            ShapeStyle::from(REFERENCE_COLOR).stroke_width(3),
+        ));
+    }
+    let y = h / 2;
+    if alarms {
+        x -= 190;
+        area.draw(&Rectangle::new(
+            [(x, y - 10), (x + 40, y + 10)],
+            ALARM_COLOR.mix(0.18).filled(),
+        ))?;
+        area.draw(&Text::new("alarm", (x + 50, y - 10), text(20.0)))?;
+    }
+    for (name, style) in items.into_iter().rev() {
+        x -= 200;
+        area.draw(&PathElement::new(vec![(x, y), (x + 40, y)], style))?;
+        area.draw(&Text::new(name, (x + 50, y - 10), text(20.0)))?;
+    }
+    Ok(())
+}
+
+fn draw_panel(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    panel: &Panel,
+    alarms: &[(f64, f64)],
+) -> DrawResult {
+    let all = panel
+        .estimate
+        .iter()
+        .chain(panel.reference.iter().flatten());
+    let (mut t0, mut t1, mut lo, mut hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(t, y) in all {
+        t0 = t0.min(t);
+        t1 = t1.max(t);
+        if let Some(y) = y.filter(|y| y.is_finite()) {
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+    }
+    if t0 >= t1 {
+        t1 = t0 + 1.0;
+    }
+    if lo > hi {
+        (lo, hi) = (-1.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    let (lo, hi) = (lo - pad, hi + pad);
+
+    let mut chart = ChartBuilder::on(area)
+        .margin_left(10)
+        .margin_right(25)
+        .margin_top(8)
+        .margin_bottom(6)
+        .caption(&panel.label, (FAMILY, 22))
+        .x_label_area_size(42)
+        .y_label_area_size(78)
+        .build_cartesian_2d(t0..t1, lo..hi)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(format!("{} ({})", panel.label, panel.unit))
+        .label_style((FAMILY, 15))
+        .axis_desc_style((FAMILY, 17))
+        .light_line_style(TRANSPARENT)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .x_labels(8)
+        .y_labels(6)
+        .y_label_formatter(&|y| format_tick(*y))
+        .draw()?;
+    chart.draw_series(alarms.iter().map(|&(a, b)| {
+        Rectangle::new(
+            [(a.max(t0), lo), (b.min(t1), hi)],
+            ALARM_COLOR.mix(0.15).filled(),
+        )
+    }))?;
+    // The reference wide and dark beneath, the estimate thin on top: where
+    // they agree the estimate runs inside the reference's stroke.
+    if let Some(reference) = &panel.reference {
+        for run in segments(reference) {
+            chart.draw_series(strokes(&run, REFERENCE_COLOR.stroke_width(4)))?;
+        }
+    }
+    for run in segments(&panel.estimate) {
+        chart.draw_series(LineSeries::new(run, ESTIMATE_COLOR.stroke_width(1)))?;
+    }
+    Ok(())
+}
+
+/// Tick labels without trailing noise: `0.5`, `120`, `-0.025`.
+fn format_tick(y: f64) -> String {
+    let text = format!("{y:.3}");
+    let text = text.trim_end_matches('0').trim_end_matches('.');
+    if text == "-0" {
+        "0".to_string()
+    } else {
+        text.to_string()
+    }
+}
+
+/// A wide line as separate strokes: plotters joins the segments of one wide
+/// path with miters, which shoot far out of the panel where noisy data turns
+/// sharply.
+fn strokes(
+    run: &[(f64, f64)],
+    style: ShapeStyle,
+) -> impl Iterator<Item = PathElement<(f64, f64)>> + '_ {
+    run.windows(2)
+        .map(move |pair| PathElement::new(pair.to_vec(), style))
+}
+
+/// The runs of a series between empty cells, each a line of its own.
+fn segments(series: &Series) -> Vec<Vec<(f64, f64)>> {
+    series
+        .split(|(_, y)| !y.is_some_and(f64::is_finite))
+        .filter(|run| !run.is_empty())
+        .map(|run| run.iter().filter_map(|&(t, y)| Some((t, y?))).collect())
+        .collect()
+}

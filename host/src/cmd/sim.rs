@@ -1,0 +1,183 @@
+//! `otosense sim`: the virtual rig on a pseudo-terminal, in real time.
+//!
+//! The firmware's own device loop runs against the simulated robot and
+//! parts; its first line of output is the pseudo-terminal's path, which
+//! `otosense monitor --port` opens like the Teensy's serial port.
+
+use std::{
+    io::Write as _,
+    path::Path,
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    },
+    time::{Duration, Instant},
+};
+
+use estimator_core::Calibration;
+use virtual_rig::{Injector, Rig, Script};
+
+use crate::{
+    calfile,
+    error::{Error, Result},
+    pty::PtyPort,
+};
+
+/// A fault to inject at a time, and optionally to remove later.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultPlan {
+    /// When to inject (s since start).
+    pub at_s: f64,
+    /// When to remove (s), if ever.
+    pub until_s: Option<f64>,
+    /// What.
+    pub fault: Fault,
+}
+
+/// An injectable fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// Sensor N (1-based) unplugged.
+    SensorMissing(usize),
+    /// Sensor N stuck busy.
+    SensorBusy(usize),
+    /// Sensor N reports a memory error.
+    SensorError(usize),
+    /// The pump controller stops answering.
+    PumpSilent,
+    /// The pump controller refuses every request.
+    PumpRefuse,
+}
+
+impl std::str::FromStr for FaultPlan {
+    type Err = String;
+
+    /// `AT:WHAT[:UNTIL]`, e.g. `10:sensor3-missing:12` or `5:pump-silent`.
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let usage = || format!("'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, pump-silent, pump-refuse");
+        let mut parts = s.split(':');
+        let at_s = parts.next().and_then(|x| x.parse::<f64>().ok()).filter(|x| x.is_finite()).ok_or_else(usage)?;
+        let what = parts.next().ok_or_else(usage)?;
+        let until_s = match parts.next() {
+            Some(u) => Some(u.parse::<f64>().ok().filter(|x| x.is_finite() && *x > at_s).ok_or_else(usage)?),
+            None => None,
+        };
+        let sensor = |rest: &str| -> std::result::Result<(usize, String), String> {
+            let (n, kind) = rest.split_once('-').ok_or_else(usage)?;
+            let n: usize = n.parse().ok().filter(|n| (1..=8).contains(n)).ok_or_else(usage)?;
+            Ok((n, kind.to_string()))
+        };
+        let fault = match what {
+            "pump-silent" => Fault::PumpSilent,
+            "pump-refuse" => Fault::PumpRefuse,
+            w => match w.strip_prefix("sensor").map(sensor) {
+                Some(Ok((n, kind))) => match kind.as_str() {
+                    "missing" => Fault::SensorMissing(n),
+                    "busy" => Fault::SensorBusy(n),
+                    "error" => Fault::SensorError(n),
+                    _ => return Err(usage()),
+                },
+                _ => return Err(usage()),
+            },
+        };
+        Ok(Self { at_s, until_s, fault })
+    }
+}
+
+fn apply(injector: &Injector, fault: Fault, on: bool) {
+    match fault {
+        Fault::SensorMissing(n) => {
+            injector.sensor(n - 1, |f| f.absent = on);
+        }
+        Fault::SensorBusy(n) => {
+            injector.sensor(n - 1, |f| f.stuck_busy = on);
+        }
+        Fault::SensorError(n) => {
+            injector.sensor(n - 1, |f| f.error_bits = if on { 0x04 } else { 0 });
+        }
+        Fault::PumpSilent => injector.pumps(|f| f.silent = on),
+        Fault::PumpRefuse => injector.pumps(|f| f.refuse = on),
+    }
+}
+
+/// What the virtual rig runs.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    /// The robot's true model and the device's calibration.
+    pub calibration: Calibration<f64>,
+    /// What the robot does.
+    pub script: Script,
+    /// Faults to inject.
+    pub faults: Vec<FaultPlan>,
+    /// Stop after this long (s); `None` runs until stopped.
+    pub duration_s: Option<f64>,
+}
+
+/// Loads the calibration the rig simulates (the robot's truth and the
+/// device's default calibration both).
+pub fn load(calibration: &Path) -> Result<Calibration<f64>> {
+    Ok(calfile::read(calibration)?.calibration().clone())
+}
+
+/// Runs the rig on `pty` until `stop` is set or the duration ends; returns
+/// the cycles run.
+pub fn run_on(options: &SimOptions, mut pty: PtyPort, stop: &AtomicBool) -> Result<u64> {
+    macro_rules! dispatch {
+        ($($n:literal),*) => {
+            match options.calibration.actuators.len() {
+                $($n => run_rig::<$n>(options, &mut pty, stop),)*
+                n => Err(Error::Device(format!("the virtual rig simulates 1 to 8 actuators, the calibration has {n}"))),
+            }
+        };
+    }
+    dispatch!(1, 2, 3, 4, 5, 6, 7, 8)
+}
+
+fn run_rig<const N: usize>(options: &SimOptions, pty: &mut PtyPort, stop: &AtomicBool) -> Result<u64> {
+    let mut rig: Rig<N> = Rig::new(options.calibration.clone(), &options.calibration, options.script, |_| {})
+        .map_err(Error::Device)?;
+    let start = Instant::now();
+    let mut cycles = 0u64;
+    let mut applied = vec![(false, false); options.faults.len()];
+    while !stop.load(Ordering::Relaxed) {
+        let t = start.elapsed();
+        let t_s = t.as_secs_f64();
+        if options.duration_s.is_some_and(|d| t_s >= d) {
+            break;
+        }
+        for (plan, state) in options.faults.iter().zip(applied.iter_mut()) {
+            if !state.0 && t_s >= plan.at_s {
+                apply(rig.injector(), plan.fault, true);
+                state.0 = true;
+            }
+            if !state.1 && plan.until_s.is_some_and(|u| t_s >= u) {
+                apply(rig.injector(), plan.fault, false);
+                state.1 = true;
+            }
+        }
+        rig.time().set_us(u64::try_from(t.as_micros()).unwrap_or(u64::MAX));
+        if rig.poll(pty).is_some() {
+            cycles += 1;
+        } else {
+            // Nothing due: a conversion takes 5 ms, so 0.1 ms is plenty.
+            std::thread::sleep(Duration::from_micros(100));
+        }
+    }
+    Ok(cycles)
+}
+
+/// `otosense sim`: prints the pseudo-terminal's path, then runs.
+pub fn run(options: &SimOptions) -> Result<()> {
+    let pty = PtyPort::open()?;
+    println!("{}", pty.path().display());
+    let _ = std::io::stdout().flush();
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .map_err(|e| Error::Device(format!("cannot catch Ctrl-C: {e}")))?;
+    let started = Instant::now();
+    let cycles = run_on(options, pty, &stop)?;
+    let seconds = started.elapsed().as_secs_f64();
+    eprintln!("sim: {cycles} cycles in {seconds:.1} s ({:.0} per second)", cycles as f64 / seconds.max(1e-9));
+    Ok(())
+}

@@ -1,0 +1,19 @@
+//! `otosense monitor`: the live link to the device. The pieces are kept
+//! apart so that all but the port and the terminal run in tests:
+//!
+//! - [`session`]: bytes in, decoded messages out, [`state`] kept up to date;
+//! - [`csv_log`] and [`mcap_log`]: the recordings;
+//! - [`dashboard`] and [`headless`]: what is shown, from the state alone;
+//! - [`link`]: finding and opening the port, framing what is sent.
+
+pub mod csv_log;
+pub mod dashboard;
+pub mod display;
+pub mod headless;
+pub mod link;
+pub mod mcap_log;
+pub mod session;
+pub mod state;
+
+pub use session::Session;
+pub use state::MonitorState;

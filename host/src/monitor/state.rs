@@ -1,0 +1,268 @@
+//! What the monitor knows about the device and the link, built from the
+//! decoded messages alone, so that the dashboard, the status line and the
+//! summary all tell the same story. Times are passed in, never read here,
+//! so that tests can replay a stream at any pace.
+
+use std::{
+    collections::VecDeque,
+    time::{Duration, Instant},
+};
+
+use estimator_core::estimate::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_LEVER_MM};
+use protocol::{DecoderStats, DeviceMessage, EstimateFrame, LogLevel};
+
+/// Tip positions kept for the dashboard's trail.
+const TRAIL_LEN: usize = 200;
+/// Device log lines kept for the dashboard.
+const LOG_LINES: usize = 3;
+/// The frame rate counts the frames received within this window.
+const RATE_WINDOW: Duration = Duration::from_secs(1);
+/// Without a frame for this long, the last estimate is stale: not known safe.
+const STALE_AFTER: Duration = Duration::from_millis(500);
+
+/// The tip deflection beyond which the device alarms (mm), drawn on screen.
+pub const ADMISSIBLE_RADIUS_MM: f32 = DEFAULT_ADMISSIBLE_RADIUS_MM as f32;
+
+/// Who the device says it is (its `Hello`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeviceInfo {
+    /// Its wire protocol version.
+    pub protocol_version: u16,
+    /// Its firmware version text.
+    pub firmware_version: String,
+    /// The calibration in use (0: none).
+    pub calibration_id: u32,
+    /// Actuators it reads.
+    pub n_actuators: u8,
+}
+
+/// Frames counted by sequence number.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameCounts {
+    /// Estimate frames received.
+    pub received: u64,
+    /// Frames missing from the sequence (gaps in `seq`).
+    pub lost: u64,
+    /// Times `seq` went backwards: the device restarted.
+    pub restarts: u64,
+    /// Times the alarm rose (an alarm already up in the first frame counts).
+    pub alarms: u64,
+    /// Frames with the alarm up.
+    pub alarm_frames: u64,
+}
+
+/// Damage seen on the link.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkErrors {
+    /// The decoder's counts.
+    pub decoder: DecoderStats,
+    /// Bytes of the frames that were refused, not counting their terminators.
+    pub corrupted_bytes: u64,
+}
+
+impl LinkErrors {
+    /// Frames refused for any reason.
+    pub fn corrupted_frames(&self) -> u64 {
+        let d = &self.decoder;
+        [d.cobs_errors, d.crc_errors, d.overlong, d.decode_errors]
+            .iter()
+            .map(|&n| u64::from(n))
+            .sum()
+    }
+}
+
+/// Whether the port is open.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Connection {
+    /// Reading from this port.
+    Connected(String),
+    /// Lost; retrying.
+    Disconnected(String),
+}
+
+/// Everything shown live and summed up at the end.
+#[derive(Debug, Clone)]
+pub struct MonitorState {
+    /// From the device's last `Hello`.
+    pub device: Option<DeviceInfo>,
+    /// The last estimate.
+    pub latest: Option<EstimateFrame>,
+    /// When the last estimate arrived.
+    pub latest_at: Option<Instant>,
+    /// Device faults of the last `Fault` message.
+    pub device_faults: u32,
+    /// Recent tip positions (x, y in mm), oldest first.
+    pub trail: VecDeque<[f32; 2]>,
+    /// Recent device log lines, oldest first.
+    pub log: VecDeque<(LogLevel, String)>,
+    /// Frame counts.
+    pub frames: FrameCounts,
+    /// Link damage.
+    pub link: LinkErrors,
+    /// The port, once one was opened.
+    pub connection: Option<Connection>,
+    /// Times the port was reopened after a loss.
+    pub reconnects: u64,
+    arrivals: VecDeque<Instant>,
+    last_seq: Option<u32>,
+}
+
+impl Default for MonitorState {
+    fn default() -> Self {
+        Self {
+            device: None,
+            latest: None,
+            latest_at: None,
+            device_faults: 0,
+            trail: VecDeque::with_capacity(TRAIL_LEN),
+            log: VecDeque::with_capacity(LOG_LINES),
+            frames: FrameCounts::default(),
+            link: LinkErrors::default(),
+            connection: None,
+            reconnects: 0,
+            arrivals: VecDeque::new(),
+            last_seq: None,
+        }
+    }
+}
+
+impl MonitorState {
+    /// Takes in one message received at `now`.
+    pub fn apply(&mut self, message: &DeviceMessage, now: Instant) {
+        match message {
+            DeviceMessage::Hello {
+                protocol_version,
+                firmware_version,
+                calibration_id,
+                n_actuators,
+            } => {
+                self.device = Some(DeviceInfo {
+                    protocol_version: *protocol_version,
+                    firmware_version: firmware_version.to_string(),
+                    calibration_id: *calibration_id,
+                    n_actuators: *n_actuators,
+                });
+            }
+            DeviceMessage::Estimate(frame) => self.estimate(frame, now),
+            DeviceMessage::Fault { status, .. } => self.device_faults = *status,
+            DeviceMessage::Log { level, text, .. } => {
+                if self.log.len() == LOG_LINES {
+                    self.log.pop_front();
+                }
+                self.log.push_back((*level, text.to_string()));
+            }
+            DeviceMessage::CalibrationAck { id } => {
+                if let Some(device) = &mut self.device {
+                    device.calibration_id = *id;
+                }
+            }
+            DeviceMessage::CalibrationRefused { .. }
+            | DeviceMessage::SettingsAck
+            | DeviceMessage::Pong { .. } => {}
+        }
+    }
+
+    fn estimate(&mut self, frame: &EstimateFrame, now: Instant) {
+        let f = &mut self.frames;
+        match self.last_seq {
+            Some(last) if frame.seq > last => f.lost += u64::from(frame.seq - last - 1),
+            Some(last) if frame.seq < last => f.restarts += 1,
+            _ => {}
+        }
+        self.last_seq = Some(frame.seq);
+        f.received += 1;
+        let was_up = self.latest.as_ref().is_some_and(|l| l.alarm);
+        if frame.alarm {
+            f.alarm_frames += 1;
+            f.alarms += u64::from(!was_up);
+        }
+        if self.trail.len() == TRAIL_LEN {
+            self.trail.pop_front();
+        }
+        if let Some(tip) = tip_position(frame) {
+            self.trail.push_back(tip);
+        }
+        while self
+            .arrivals
+            .front()
+            .is_some_and(|&t| now.saturating_duration_since(t) >= RATE_WINDOW)
+        {
+            self.arrivals.pop_front();
+        }
+        self.arrivals.push_back(now);
+        self.latest = Some(frame.clone());
+        self.latest_at = Some(now);
+    }
+
+    /// Frames received in the last second before `now`.
+    pub fn frame_rate(&self, now: Instant) -> f64 {
+        self.arrivals
+            .iter()
+            .filter(|&&t| now.saturating_duration_since(t) < RATE_WINDOW)
+            .count() as f64
+            / RATE_WINDOW.as_secs_f64()
+    }
+
+    /// The last estimate, if it is recent enough at `now` to be shown as current.
+    pub fn current(&self, now: Instant) -> Option<&EstimateFrame> {
+        let fresh = self
+            .latest_at
+            .is_some_and(|t| now.saturating_duration_since(t) < STALE_AFTER);
+        let connected = matches!(self.connection, None | Some(Connection::Connected(_)));
+        self.latest.as_ref().filter(|_| fresh && connected)
+    }
+
+    /// Every status bit now set: the last frame's, and the device faults of
+    /// the last `Fault` message.
+    pub fn status_word(&self) -> u32 {
+        self.latest.as_ref().map_or(0, |f| f.status) | self.device_faults
+    }
+
+    /// The summary line of a run of `seconds`.
+    pub fn summary(&self, seconds: f64) -> String {
+        let f = &self.frames;
+        let mut line = format!(
+            "{} frames, {} lost, {} corrupted ({} bytes), {} alarms ({} frames)",
+            f.received,
+            f.lost,
+            self.link.corrupted_frames(),
+            self.link.corrupted_bytes,
+            f.alarms,
+            f.alarm_frames
+        );
+        if let Some(dropped) = self.latest.as_ref().map(|l| l.frames_dropped)
+            && dropped > 0
+        {
+            line += &format!(", {dropped} dropped by the device");
+        }
+        if f.restarts > 0 {
+            line += &format!(", {} device restarts", f.restarts);
+        }
+        if self.reconnects > 0 {
+            line += &format!(", {} reconnections", self.reconnects);
+        }
+        line + &format!(", {seconds:.1} s")
+    }
+}
+
+/// Where the needle tip is (mm, in the robot's x-y plane), scaled to the
+/// frame's own `tip_mm` so that the point sits outside the admissible circle
+/// exactly when the device's tip does, whatever lever the device uses.
+///
+/// The direction is `(dx + L·θy, dy − L·θx)` of INTERFACES.md §2 with the
+/// default lever; `estimator_core::tip_mm` gives only its length.
+fn tip_position(frame: &EstimateFrame) -> Option<[f32; 2]> {
+    let d = &frame.deflection;
+    let lever = DEFAULT_LEVER_MM as f32;
+    let (x, y) = (d.dx_mm + lever * d.thy_rad, d.dy_mm - lever * d.thx_rad);
+    let norm = x.hypot(y);
+    let tip = frame.tip_mm;
+    if !(tip.is_finite() && norm.is_finite()) {
+        return None;
+    }
+    if norm > 0.0 {
+        Some([x / norm * tip, y / norm * tip])
+    } else {
+        Some([tip, 0.0])
+    }
+}

@@ -1,0 +1,45 @@
+//! The estimate step under test: the core's own, or, built with the
+//! `regression-pinv` feature for the checker's test only, the same step
+//! with its deflection taken through an SVD pseudo-inverse of `K`, the kind
+//! of change to the hot path that the step's instruction budget must catch.
+
+use estimator_core::{Estimate, Estimator, Reading, Settings};
+
+/// One estimate, as the device loop runs it.
+#[cfg(not(feature = "regression-pinv"))]
+#[inline(never)]
+pub fn step(estimator: &Estimator<f32>, settings: &Settings<f32>, reading: &Reading<f32>) -> Estimate<f32> {
+    estimator.step(settings, reading)
+}
+
+/// One estimate with the deliberate regression: `u = K⁺ w` by SVD.
+#[cfg(feature = "regression-pinv")]
+#[inline(never)]
+pub fn step(estimator: &Estimator<f32>, settings: &Settings<f32>, reading: &Reading<f32>) -> Estimate<f32> {
+    use estimator_core::{MAX_ACTUATORS, tip_mm};
+    use nalgebra::Vector4;
+
+    let mut e = estimator.step(settings, reading);
+    if !e.status.is_empty() {
+        return e;
+    }
+    let mut k = [0.0f32; MAX_ACTUATORS];
+    for (k, (a, &v)) in k
+        .iter_mut()
+        .zip(estimator.calibration().actuators.iter().zip(&reading.volumes_ul))
+    {
+        *k = a.stiffness_n_per_mm.eval(v);
+    }
+    let stiffness = estimator.geometry().stiffness(&k[..estimator.len()]);
+    let w = &e.wrench;
+    let w = Vector4::new(w.fx_mn * 1e-3, w.fy_mn * 1e-3, w.tx_nmm, w.ty_nmm);
+    if let Ok(pinv) = stiffness.pseudo_inverse(1e-6) {
+        let u = pinv * w;
+        e.deflection.dx_mm = u[0];
+        e.deflection.dy_mm = u[1];
+        e.deflection.thx_rad = u[2];
+        e.deflection.thy_rad = u[3];
+        e.tip_mm = tip_mm(&u, settings.lever_mm);
+    }
+    e
+}

@@ -1,0 +1,178 @@
+//! The robot in a lumen: what the actuators' volumes, forces and pressures
+//! really are at any moment of a scripted run.
+//!
+//! The truth is a calibration's own model (INTERFACES.md §2): inflated
+//! against the lumen, every actuator presses it with an equal preload; the
+//! lumen then moves the robot by a deflection `u(t)`, so each actuator is
+//! compressed by `q = Hᵀu` and pushes `f = preload + k(V)·q` (never pulls);
+//! its pressure is `ambient + P_int(V) + f / a(V)` plus sensor noise.
+
+use std::f64::consts::TAU;
+
+use estimator_core::{Estimator, MAX_ACTUATORS, estimate::DEFAULT_LEVER_MM, tip_mm};
+use nalgebra::Vector4;
+use rand::{Rng, SeedableRng, rngs::StdRng};
+use rand_distr::{Distribution, Normal};
+
+/// What happens during a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Script {
+    /// Time at zero volume first, so the device can take ambient (s).
+    pub rest_s: f64,
+    /// Time to inflate to the deployed volumes (s).
+    pub inflate_s: f64,
+    /// Where in each actuator's characterised range it is deployed (0..1).
+    pub deployed_fraction: f64,
+    /// Force each actuator presses the lumen with once deployed (mN).
+    pub preload_mn: f64,
+    /// Amplitude of the lumen's translation of the robot (mm).
+    pub translation_mm: f64,
+    /// Amplitude of its tilt (degrees).
+    pub rotation_deg: f64,
+    /// Pressure sensor noise, standard deviation (kPa).
+    pub noise_kpa: f64,
+    /// Every sensor's offset since calibration, as a change of weather (kPa).
+    pub offset_kpa: f64,
+    /// Seed of the noise and of the motion's phases.
+    pub seed: u64,
+}
+
+impl Default for Script {
+    /// One second at rest, two inflating, then a slow wander that now and
+    /// then takes the needle tip past the admissible 1.45 mm.
+    fn default() -> Self {
+        Self {
+            rest_s: 1.0,
+            inflate_s: 2.0,
+            deployed_fraction: 0.7,
+            preload_mn: 450.0,
+            translation_mm: 0.3,
+            rotation_deg: 5.0,
+            noise_kpa: 0.1,
+            offset_kpa: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+/// The true state at one moment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthSample {
+    /// Fluid volumes (µL).
+    pub volumes_ul: [f64; MAX_ACTUATORS],
+    /// Actuator forces (mN).
+    pub forces_mn: [f64; MAX_ACTUATORS],
+    /// `[fx mN, fy mN, tx N·mm, ty N·mm]`.
+    pub wrench: [f64; 4],
+    /// `[dx mm, dy mm, thx rad, thy rad]`.
+    pub deflection: [f64; 4],
+    /// Needle-tip deflection (mm).
+    pub tip_mm: f64,
+}
+
+/// The robot, its script and its sensors' noise.
+pub struct Plant {
+    truth: Estimator<f64>,
+    script: Script,
+    /// Per axis, three (frequency Hz, phase rad) components of the motion.
+    motion: [[(f64, f64); 3]; 4],
+    deployed_ul: [f64; MAX_ACTUATORS],
+    noise: Normal<f64>,
+    rng: StdRng,
+}
+
+impl Plant {
+    /// A robot whose true functions are `truth`'s.
+    pub fn new(truth: Estimator<f64>, script: Script) -> Self {
+        let mut rng = StdRng::seed_from_u64(script.seed);
+        let base = [0.13, 0.29, 0.47];
+        let motion = core::array::from_fn(|axis| {
+            core::array::from_fn(|k| (base[k] * (1.0 + 0.1 * axis as f64), rng.random_range(0.0..TAU)))
+        });
+        let mut deployed_ul = [0.0; MAX_ACTUATORS];
+        for (v, a) in deployed_ul.iter_mut().zip(&truth.calibration().actuators) {
+            let [lo, hi] = a.volume_range_ul;
+            *v = lo + script.deployed_fraction * (hi - lo);
+        }
+        let noise = Normal::new(0.0, script.noise_kpa.max(0.0)).unwrap_or(Normal::new(0.0, 0.0).expect("σ = 0 is valid"));
+        Self { truth, script, motion, deployed_ul, noise, rng }
+    }
+
+    /// Number of actuators.
+    pub fn len(&self) -> usize {
+        self.truth.len()
+    }
+
+    /// Whether the robot has no actuators (never).
+    pub fn is_empty(&self) -> bool {
+        self.truth.is_empty()
+    }
+
+    /// The run's script.
+    pub fn script(&self) -> &Script {
+        &self.script
+    }
+
+    /// How far deployment has got at `t_s`: 0 at rest, 1 when inflated.
+    fn inflation(&self, t_s: f64) -> f64 {
+        ((t_s - self.script.rest_s) / self.script.inflate_s.max(1e-9)).clamp(0.0, 1.0)
+    }
+
+    /// The lumen's deflection of the robot at `t_s`: zero until deployed,
+    /// then ramped in over a second.
+    fn deflection(&self, t_s: f64) -> Vector4<f64> {
+        let since = t_s - self.script.rest_s - self.script.inflate_s;
+        let ramp = since.clamp(0.0, 1.0);
+        let amplitude = [
+            self.script.translation_mm,
+            self.script.translation_mm,
+            self.script.rotation_deg.to_radians(),
+            self.script.rotation_deg.to_radians(),
+        ];
+        Vector4::from_fn(|axis, _| {
+            let wave: f64 = self.motion[axis]
+                .iter()
+                .map(|&(f, phase)| (TAU * f * since.max(0.0) + phase).sin() / 3.0)
+                .sum();
+            ramp * amplitude[axis] * wave
+        })
+    }
+
+    /// The true state at `t_s`.
+    pub fn truth(&self, t_s: f64) -> TruthSample {
+        let s = self.inflation(t_s);
+        let u = self.deflection(t_s);
+        let geometry = self.truth.geometry();
+        let q = geometry.actuator_displacements(&u);
+        let mut volumes_ul = [0.0; MAX_ACTUATORS];
+        let mut forces_mn = [0.0; MAX_ACTUATORS];
+        // The preload builds up over the second half of the inflation.
+        let preload = self.script.preload_mn * ((s - 0.5) * 2.0).clamp(0.0, 1.0);
+        for (i, a) in self.truth.calibration().actuators.iter().enumerate() {
+            let v = s * self.deployed_ul[i];
+            volumes_ul[i] = v;
+            let push = a.stiffness_n_per_mm.eval(v) * 1e3 * q.get(i).copied().unwrap_or(0.0);
+            forces_mn[i] = if preload > 0.0 { (preload + push).max(0.0) } else { 0.0 };
+        }
+        let w = geometry.wrench(&forces_mn[..self.len()]);
+        TruthSample {
+            volumes_ul,
+            forces_mn,
+            wrench: [w[0], w[1], w[2] * 1e-3, w[3] * 1e-3],
+            deflection: [u[0], u[1], u[2], u[3]],
+            tip_mm: tip_mm(&u, DEFAULT_LEVER_MM),
+        }
+    }
+
+    /// What sensor `i` reads at `t_s` (kPa, absolute, with noise).
+    pub fn pressure_kpa(&mut self, i: usize, t_s: f64) -> f64 {
+        let truth = self.truth(t_s);
+        let Some(a) = self.truth.calibration().actuators.get(i) else {
+            return f64::NAN;
+        };
+        let v = truth.volumes_ul[i];
+        let external = truth.forces_mn[i] / a.transmission_mn_per_kpa.eval(v);
+        let noise = self.noise.sample(&mut self.rng);
+        a.ambient_kpa + self.script.offset_kpa + a.p_int_gauge_kpa.eval(v) + external + noise
+    }
+}

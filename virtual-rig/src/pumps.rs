@@ -1,0 +1,120 @@
+//! The TMCM-6214 on its serial line: answers TMCL requests with the pumps'
+//! positions, or falls silent, corrupts or refuses when told to.
+
+use std::{
+    cell::{Cell, RefCell},
+    collections::VecDeque,
+    convert::Infallible,
+    rc::Rc,
+};
+
+use firmware::tmcl::{self, Request, SyringeGeometry, checksum, command, status};
+
+use crate::{SimTime, plant::Plant};
+use firmware::Clock;
+
+/// The line's baud rate (the TMCM-6214's default).
+pub const BAUD: u32 = 115_200;
+
+/// What can be done to the controller.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PumpFaults {
+    /// Requests get no reply.
+    pub silent: bool,
+    /// Replies carry a wrong checksum.
+    pub corrupt: bool,
+    /// Replies refuse with "invalid value".
+    pub refuse: bool,
+}
+
+/// The simulated controller, as the firmware's serial port sees it.
+pub struct SimTmcm {
+    time: SimTime,
+    plant: Rc<RefCell<Plant>>,
+    syringes: Vec<SyringeGeometry>,
+    request: Vec<u8>,
+    reply: VecDeque<u8>,
+    /// When the reply's last byte has arrived on the wire (µs).
+    reply_at_us: u64,
+    faults: Rc<Cell<PumpFaults>>,
+}
+
+impl SimTmcm {
+    /// A controller for the plant's pumps, `syringes[i]` on motor `i`.
+    pub fn new(
+        time: SimTime,
+        plant: Rc<RefCell<Plant>>,
+        syringes: Vec<SyringeGeometry>,
+        faults: Rc<Cell<PumpFaults>>,
+    ) -> Self {
+        Self { time, plant, syringes, request: Vec::new(), reply: VecDeque::new(), reply_at_us: 0, faults }
+    }
+
+    fn answer(&mut self, bytes: &[u8; tmcl::FRAME_LEN]) {
+        let faults = self.faults.get();
+        if faults.silent {
+            return;
+        }
+        let (code, value, cmd) = match Request::from_bytes(bytes) {
+            Err(_) => (status::WRONG_CHECKSUM, 0, bytes[1]),
+            Ok(r) if faults.refuse => (status::INVALID_VALUE, 0, r.command),
+            Ok(r) if r.command == command::GAP && r.type_ == tmcl::axis::ACTUAL_POSITION => {
+                let t_s = self.time.now_us() as f64 * 1e-6;
+                let volume = self.plant.borrow().truth(t_s).volumes_ul.get(usize::from(r.motor)).copied();
+                match (volume, self.syringes.get(usize::from(r.motor))) {
+                    (Some(v), Some(s)) => (status::OK, (v / f64::from(s.ul_per_microstep)).round() as i32, r.command),
+                    _ => (status::INVALID_VALUE, 0, r.command),
+                }
+            }
+            Ok(r) => (status::INVALID_COMMAND, 0, r.command),
+        };
+        let [v0, v1, v2, v3] = value.to_be_bytes();
+        let mut frame = [2, bytes[0], code, cmd, v0, v1, v2, v3, 0];
+        frame[8] = checksum(&frame[..8]).wrapping_add(u8::from(faults.corrupt));
+        self.reply.extend(frame);
+        // Request and reply each take nine byte times on the line.
+        self.reply_at_us = self.time.now_us() + u64::from(tmcl::exchange_time_us(BAUD));
+    }
+}
+
+impl embedded_io::ErrorType for SimTmcm {
+    type Error = Infallible;
+}
+
+impl embedded_io::Write for SimTmcm {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, Infallible> {
+        for &b in buf {
+            self.request.push(b);
+            if let Ok(frame) = <[u8; tmcl::FRAME_LEN]>::try_from(self.request.as_slice()) {
+                self.request.clear();
+                self.answer(&frame);
+            }
+        }
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> Result<(), Infallible> {
+        Ok(())
+    }
+}
+
+impl embedded_io::WriteReady for SimTmcm {
+    fn write_ready(&mut self) -> Result<bool, Infallible> {
+        Ok(true)
+    }
+}
+
+impl embedded_io::Read for SimTmcm {
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, Infallible> {
+        let n = buf.len().min(self.reply.len());
+        for (slot, b) in buf.iter_mut().zip(self.reply.drain(..n)) {
+            *slot = b;
+        }
+        Ok(n)
+    }
+}
+
+impl embedded_io::ReadReady for SimTmcm {
+    fn read_ready(&mut self) -> Result<bool, Infallible> {
+        Ok(!self.reply.is_empty() && self.time.now_us() >= self.reply_at_us)
+    }
+}

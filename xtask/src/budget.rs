@@ -1,0 +1,96 @@
+//! The budgets CI enforces, each printed as `budget NAME MEASURED LIMIT
+//! ok|over|missing`, so that a regression fails loudly.
+
+use std::fmt;
+
+/// The full estimate step, in M7 instructions: at 600 MHz about 5 µs, 0.1 %
+/// of the 5 ms sensor cycle.
+pub const STEP_INSNS: u64 = 3_000;
+/// Stack of the device loop's operations, in bytes: half of the 16 KiB
+/// that teensy4-bsp reserves for the one stack that main, every RTIC task
+/// and every interrupt share, leaving the rest to USB, the drivers and
+/// exception frames.
+pub const STACK_BYTES: u64 = 8 * 1024;
+/// The firmware's flash image, in bytes.
+pub const FLASH_BYTES: u64 = 128 * 1024;
+/// The firmware's static RAM (`.data + .bss + .uninit`), in bytes.
+pub const STATIC_RAM_BYTES: u64 = 64 * 1024;
+
+/// How a measurement stands against its limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Within the limit.
+    Ok,
+    /// Beyond it.
+    Over,
+    /// Nothing to measure yet.
+    Missing,
+}
+
+/// A measured figure and its limit.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Budget {
+    /// What is measured.
+    pub name: &'static str,
+    /// The figure; `None` when what it measures does not exist yet.
+    pub measured: Option<u64>,
+    /// The largest figure allowed.
+    pub limit: u64,
+}
+
+impl Budget {
+    /// Within, beyond or missing.
+    pub fn verdict(&self) -> Verdict {
+        match self.measured {
+            None => Verdict::Missing,
+            Some(m) if m <= self.limit => Verdict::Ok,
+            Some(_) => Verdict::Over,
+        }
+    }
+}
+
+impl fmt::Display for Budget {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let verdict = match self.verdict() {
+            Verdict::Ok => "ok",
+            Verdict::Over => "over",
+            Verdict::Missing => "missing",
+        };
+        match self.measured {
+            Some(m) => write!(f, "budget {} {m} {} {verdict}", self.name, self.limit),
+            None => write!(f, "budget {} - {} {verdict}", self.name, self.limit),
+        }
+    }
+}
+
+/// True if any budget is over; a missing one does not fail.
+pub fn any_over(budgets: &[Budget]) -> bool {
+    budgets.iter().any(|b| b.verdict() == Verdict::Over)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn budget(measured: Option<u64>) -> Budget {
+        Budget {
+            name: "step",
+            measured,
+            limit: 3000,
+        }
+    }
+
+    #[test]
+    fn lines_and_verdicts() {
+        assert_eq!(budget(Some(2999)).to_string(), "budget step 2999 3000 ok");
+        assert_eq!(budget(Some(3000)).to_string(), "budget step 3000 3000 ok");
+        assert_eq!(budget(Some(3001)).to_string(), "budget step 3001 3000 over");
+        assert_eq!(budget(None).to_string(), "budget step - 3000 missing");
+    }
+
+    #[test]
+    fn only_over_fails() {
+        assert!(!any_over(&[budget(Some(1)), budget(None)]));
+        assert!(any_over(&[budget(Some(1)), budget(Some(4000)), budget(None)]));
+    }
+}
