@@ -21,8 +21,17 @@ type Result<T> = std::result::Result<T, Box<dyn Error>>;
 
 /// Trials the step vectors are drawn from, and how many rows of each.
 const TRIALS: [&str; 11] = [
-    "trans_1", "trans_2", "trans_3", "trans_4", "trans_5", "trans_6", "rot_1", "rot_2", "rot_3",
-    "contact_d1.0", "drift_d1.0",
+    "trans_1",
+    "trans_2",
+    "trans_3",
+    "trans_4",
+    "trans_5",
+    "trans_6",
+    "rot_1",
+    "rot_2",
+    "rot_3",
+    "contact_d1.0",
+    "drift_d1.0",
 ];
 const ROWS_PER_TRIAL: usize = 32;
 /// Actuators of the soft calibration whose stiffness falls past the range.
@@ -45,20 +54,29 @@ fn main() -> Result<()> {
     let soft = soft_calibration(&sample_cal)?;
 
     // The blob a host upload carries: the device's calibration, postcard.
-    fs::write(out.join("calibration.postcard"), postcard::to_stdvec(&sample_cal.cast::<f32>())?)?;
+    fs::write(
+        out.join("calibration.postcard"),
+        postcard::to_stdvec(&sample_cal.cast::<f32>())?,
+    )?;
 
     // The first two are the calibrations the step vectors estimate with.
-    let mut calibrations = vec![("sample", sample_cal.clone()), ("soft actuator 1", soft.clone())];
+    let mut calibrations = vec![
+        ("sample", sample_cal.clone()),
+        ("soft actuator 1", soft.clone()),
+    ];
     calibrations.extend(invalid_calibrations(&sample_cal));
     let mut bytes = Vec::new();
     for (label, c) in &calibrations {
         let device = c.cast::<f32>();
         let expected = Validation::of(&device.validate());
-        write(&mut bytes, &CalibrationVector {
-            label: label_of(label)?,
-            calibration: device,
-            expected,
-        })?;
+        write(
+            &mut bytes,
+            &CalibrationVector {
+                label: label_of(label)?,
+                calibration: device,
+                expected,
+            },
+        )?;
     }
     fs::write(out.join("calibrations.postcard"), &bytes)?;
 
@@ -92,7 +110,10 @@ fn main() -> Result<()> {
 /// Puts `memory.x` on the linker's path and links with cortex-m-rt's script,
 /// for the device target only.
 fn link(manifest: &Path, out: &Path) -> Result<()> {
-    println!("cargo:rerun-if-changed={}", manifest.join("memory.x").display());
+    println!(
+        "cargo:rerun-if-changed={}",
+        manifest.join("memory.x").display()
+    );
     if std::env::var("CARGO_CFG_TARGET_OS")? != "none" {
         return Ok(());
     }
@@ -173,7 +194,9 @@ impl Case {
         {
             let got = (host.status, host.alarm);
             let label = &self.label;
-            return Err(format!("{label}: (status, alarm) {got:?}, the case is for {must:?}").into());
+            return Err(
+                format!("{label}: (status, alarm) {got:?}, the case is for {must:?}").into(),
+            );
         }
         let mut buf = [0u8; protocol::MAX_DEVICE_FRAME_LEN];
         let message = frame(seq, &self.reading, &host, device.len());
@@ -281,20 +304,42 @@ fn invalid_calibrations(sample: &Calibration<f64>) -> Vec<(&'static str, Calibra
     vec![
         ("version 2", with(&|c| c.version = CALIBRATION_VERSION + 1)),
         ("no actuators", with(&|c| c.actuators.clear())),
-        ("sensor range reversed", with(&|c| c.sensor_range_kpa = [172.0, 0.0])),
+        (
+            "sensor range reversed",
+            with(&|c| c.sensor_range_kpa = [172.0, 0.0]),
+        ),
         ("ambient 0", with(&|c| c.actuators[1].ambient_kpa = 0.0)),
-        ("volume range beyond max", with(&|c| c.actuators[2].volume_range_ul[1] = 800.0)),
-        ("negative noise floor", with(&|c| c.actuators[3].noise_floor_mn = -1.0)),
-        ("NaN knot", with(&|c| c.actuators[4].p_int_gauge_kpa.knots[2] = f64::NAN)),
-        ("unordered knots", with(&|c| c.actuators[5].transmission_mn_per_kpa.knots.swap(1, 2))),
-        ("short slopes", with(&|c| {
-            c.actuators[0].stiffness_n_per_mm.slopes.pop();
-        })),
-        ("negative transmission", with(&|c| {
-            c.actuators[2].transmission_mn_per_kpa = Curve::constant(400.0, -3.0)
-        })),
+        (
+            "volume range beyond max",
+            with(&|c| c.actuators[2].volume_range_ul[1] = 800.0),
+        ),
+        (
+            "negative noise floor",
+            with(&|c| c.actuators[3].noise_floor_mn = -1.0),
+        ),
+        (
+            "NaN knot",
+            with(&|c| c.actuators[4].p_int_gauge_kpa.knots[2] = f64::NAN),
+        ),
+        (
+            "unordered knots",
+            with(&|c| c.actuators[5].transmission_mn_per_kpa.knots.swap(1, 2)),
+        ),
+        (
+            "short slopes",
+            with(&|c| {
+                c.actuators[0].stiffness_n_per_mm.slopes.pop();
+            }),
+        ),
+        (
+            "negative transmission",
+            with(&|c| c.actuators[2].transmission_mn_per_kpa = Curve::constant(400.0, -3.0)),
+        ),
         ("NaN angle", with(&|c| c.actuators[3].phi_deg = f64::NAN)),
-        ("all angles equal", with(&|c| c.actuators.iter_mut().for_each(|a| a.phi_deg = 90.0))),
+        (
+            "all angles equal",
+            with(&|c| c.actuators.iter_mut().for_each(|a| a.phi_deg = 90.0)),
+        ),
     ]
 }
 
@@ -314,22 +359,54 @@ fn edge_cases(typical: &Reading<f32>, soft: &Calibration<f64>) -> Result<Vec<Cas
     let range = (Status::VOLUME_OUT_OF_RANGE, true);
     let (ok, unsafe_tip) = ((Status::empty(), false), (Status::empty(), true));
     let mut cases = vec![
-        edit("missing pressure 5", &|r| r.pressures_kpa[4] = f32::NAN, fault),
+        edit(
+            "missing pressure 5",
+            &|r| r.pressures_kpa[4] = f32::NAN,
+            fault,
+        ),
         edit("missing volume 2", &|r| r.volumes_ul[1] = f32::NAN, fault),
         edit("all missing", &|r| *r = Reading::default(), fault),
-        edit("+inf pressure 1", &|r| r.pressures_kpa[0] = f32::INFINITY, fault),
-        edit("-inf volume 3", &|r| r.volumes_ul[2] = f32::NEG_INFINITY, fault),
+        edit(
+            "+inf pressure 1",
+            &|r| r.pressures_kpa[0] = f32::INFINITY,
+            fault,
+        ),
+        edit(
+            "-inf volume 3",
+            &|r| r.volumes_ul[2] = f32::NEG_INFINITY,
+            fault,
+        ),
         edit("1e30 pressure 6", &|r| r.pressures_kpa[5] = 1e30, fault),
         edit("1e30 volume 4", &|r| r.volumes_ul[3] = 1e30, range),
         edit("negative pressure 2", &|r| r.pressures_kpa[1] = -5.0, fault),
         edit("negative volume 6", &|r| r.volumes_ul[5] = -10.0, range),
-        edit("pressure at sensor max", &|r| r.pressures_kpa[2] = 172.369, unsafe_tip),
+        edit(
+            "pressure at sensor max",
+            &|r| r.pressures_kpa[2] = 172.369,
+            unsafe_tip,
+        ),
         edit("volume below range 1", &|r| r.volumes_ul[0] = 100.0, range),
         edit("volume above range 5", &|r| r.volumes_ul[4] = 740.0, range),
-        edit("all at ambient", &|r| r.pressures_kpa = [101.3; MAX_ACTUATORS], ok),
-        edit("hard push on 1", &|r| r.pressures_kpa[0] += 40.0, unsafe_tip),
-        edit("subnormal pressure 4", &|r| r.pressures_kpa[3] = f32::MIN_POSITIVE / 4.0, unsafe_tip),
-        edit("volume on a knot 2", &|r| r.volumes_ul[1] = 475.0, unsafe_tip),
+        edit(
+            "all at ambient",
+            &|r| r.pressures_kpa = [101.3; MAX_ACTUATORS],
+            ok,
+        ),
+        edit(
+            "hard push on 1",
+            &|r| r.pressures_kpa[0] += 40.0,
+            unsafe_tip,
+        ),
+        edit(
+            "subnormal pressure 4",
+            &|r| r.pressures_kpa[3] = f32::MIN_POSITIVE / 4.0,
+            unsafe_tip,
+        ),
+        edit(
+            "volume on a knot 2",
+            &|r| r.volumes_ul[1] = 475.0,
+            unsafe_tip,
+        ),
     ];
     let mut paper = edit("paper threshold 0", &|_| {}, ok);
     paper.threshold_mn = Some(0.0);
@@ -340,7 +417,10 @@ fn edge_cases(typical: &Reading<f32>, soft: &Calibration<f64>) -> Result<Vec<Cas
     // The soft calibration: K near singular, then indefinite, as one ring
     // inflates past the range.
     cases.push(Case::new(1, None, "soft: in range", *typical).must(Status::empty(), false));
-    for (label, k) in [("soft: K near singular", 1e-4), ("soft: K indefinite", -0.05)] {
+    for (label, k) in [
+        ("soft: K near singular", 1e-4),
+        ("soft: K indefinite", -0.05),
+    ] {
         let mut r = *typical;
         for (v, a) in r.volumes_ul.iter_mut().zip(&soft.actuators).take(SOFT) {
             *v = soft_volume(a, k)?;

@@ -135,6 +135,10 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         let place = actuator
             .and_then(|a| spans.get(a.wrapping_sub(1)))
             .map_or((None, None), |&s| at(s));
-        error(place, format!("invalid calibration: {e}"))
+        let value = match e {
+            CalibrationError::NotPositive { min, .. } => format!(" (falls to {min})"),
+            _ => String::new(),
+        };
+        error(place, format!("invalid calibration: {e}{value}"))
     })
 }

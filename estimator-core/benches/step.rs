@@ -50,7 +50,10 @@ fn sample_calibration() -> Calibration<f64> {
             curve = None;
             continue;
         }
-        if let Some(name) = line.strip_prefix("[actuator.").and_then(|l| l.strip_suffix(']')) {
+        if let Some(name) = line
+            .strip_prefix("[actuator.")
+            .and_then(|l| l.strip_suffix(']'))
+        {
             curve = Some(name.to_string());
             continue;
         }
@@ -71,7 +74,8 @@ fn sample_calibration() -> Calibration<f64> {
             [x] => *x,
             _ => panic!("{}", at()),
         };
-        let pair = || <[f64; 2]>::try_from(numbers.as_slice()).unwrap_or_else(|_| panic!("{}", at()));
+        let pair =
+            || <[f64; 2]>::try_from(numbers.as_slice()).unwrap_or_else(|_| panic!("{}", at()));
         let list = || heapless::Vec::from_slice(&numbers).unwrap_or_else(|_| panic!("{}", at()));
         match (calibration.actuators.last_mut(), curve.as_deref(), key) {
             (None, _, "id") => calibration.id = scalar() as u32,

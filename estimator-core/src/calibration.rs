@@ -159,13 +159,13 @@ impl core::fmt::Display for CalibrationError {
                     field.name()
                 )
             }
+            // The value is left out: formatting floats would double the
+            // firmware's size for one message. `min` has it.
             Self::NotPositive {
-                actuator,
-                field,
-                min,
+                actuator, field, ..
             } => write!(
                 f,
-                "actuator {actuator}: {} must be > 0 over volume_range_ul, falls to {min}",
+                "actuator {actuator}: {} must be > 0 over volume_range_ul",
                 field.name()
             ),
             Self::Geometry(GeometryError::Count) => write!(f, "too many actuators"),

@@ -356,10 +356,14 @@ impl<T: Real> Estimator<T> {
     }
 }
 
-/// Needle-tip deflection at the target, a lever `L` beyond the centre,
-/// small-angle: `‖(dx + L·θy, dy − L·θx)‖`.
+/// Where the needle tip is moved to at the target, a lever `L` beyond the
+/// centre, small-angle: `(dx + L·θy, dy − L·θx)` (mm, in the x-y plane).
+pub fn tip_vector_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> [T; 2] {
+    [u[0] + lever_mm * u[3], u[1] - lever_mm * u[2]]
+}
+
+/// Needle-tip deflection at the target: the length of [`tip_vector_mm`].
 pub fn tip_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> T {
-    let x = u[0] + lever_mm * u[3];
-    let y = u[1] - lever_mm * u[2];
+    let [x, y] = tip_vector_mm(u, lever_mm);
     (x * x + y * y).sqrt()
 }

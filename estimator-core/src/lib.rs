@@ -15,8 +15,6 @@
 //! - [`fit`]: building a calibration from characterisation sweeps (host side).
 #![no_std]
 #![deny(missing_docs)]
-// `!(x > 0)` is how a check fails for NaN too; `x <= 0` would let NaN pass.
-#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod calibration;
 pub mod curve;
@@ -29,7 +27,9 @@ pub mod zeroing;
 
 pub use calibration::{Actuator, Calibration, CalibrationError};
 pub use curve::Curve;
-pub use estimate::{Deflection, Estimate, Estimator, Reading, Settings, Status, Wrench, tip_mm};
+pub use estimate::{
+    Deflection, Estimate, Estimator, Reading, Settings, Status, Wrench, tip_mm, tip_vector_mm,
+};
 pub use geometry::Geometry;
 pub use ldlt::Ldlt4;
 pub use real::Real;

@@ -339,9 +339,10 @@ fn zeroing_takes_the_leading_zero_volume_mean() {
 fn too_few_zero_samples_keep_the_calibrated_ambient() {
     let cal = paper_calibration();
     let mut z = AmbientZeroing::default();
-    let mut r = Reading::default();
-    r.volumes_ul = [0.0; MAX_ACTUATORS];
-    r.pressures_kpa = [110.0; MAX_ACTUATORS];
+    let r = Reading {
+        volumes_ul: [0.0; MAX_ACTUATORS],
+        pressures_kpa: [110.0; MAX_ACTUATORS],
+    };
     for _ in 1..MIN_ZERO_SAMPLES {
         z.push(&cal, &r);
     }

@@ -4,12 +4,9 @@
 
 use embedded_hal::digital::{OutputPin, PinState};
 
-/// How the alarm is driven and when it may fall.
+/// When the alarm may fall (its pin level is the board's: [`AlarmOutput`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlarmConfig {
-    /// Level of the alarm pin when raised (`true`: high). The on-board LED
-    /// is always lit when raised.
-    pub active_high: bool,
     /// The tip must be this far inside the admissible radius to clear (mm).
     pub clear_margin_mm: f32,
     /// …for this many consecutive cycles (about 5 ms each).
@@ -17,9 +14,8 @@ pub struct AlarmConfig {
 }
 
 impl AlarmConfig {
-    /// Active high, 0.05 mm margin, 20 cycles (≈ 0.1 s).
+    /// 0.05 mm margin, 20 cycles (≈ 0.1 s).
     pub const DEFAULT: Self = Self {
-        active_high: true,
         clear_margin_mm: 0.05,
         clear_cycles: 20,
     };
@@ -85,7 +81,8 @@ pub struct AlarmOutput<A, L> {
 
 impl<A: OutputPin, L: OutputPin> AlarmOutput<A, L> {
     /// Takes the pins and raises the alarm at once: until the first good
-    /// estimate, nothing is known.
+    /// estimate, nothing is known. `active_high`: the alarm pin's level
+    /// when raised; the LED is lit when raised.
     pub fn new(pin: A, led: L, active_high: bool) -> Self {
         let mut out = Self {
             pin,

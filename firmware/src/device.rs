@@ -112,6 +112,8 @@ pub struct Cycle {
     pub faults: Fault,
     /// The alarm as driven (latched).
     pub alarm: bool,
+    /// The frame was queued for the host (streaming, and room for it).
+    pub sent: bool,
 }
 
 /// The rig's device loop over `N` sensors and pumps.
@@ -346,17 +348,18 @@ where
             });
             self.reported = faults;
         }
-        let cycle = Cycle {
+        let mut cycle = Cycle {
             seq: self.seq,
             t_us: now,
             reading,
             estimate,
             faults,
             alarm,
+            sent: false,
         };
         if self.streaming {
             let frame = self.frame(&cycle, status);
-            self.link.send(&DeviceMessage::Estimate(frame));
+            cycle.sent = self.link.send(&DeviceMessage::Estimate(frame));
         }
         self.seq = self.seq.wrapping_add(1);
         cycle

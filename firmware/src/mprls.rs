@@ -302,6 +302,21 @@ pub enum ScanError<E> {
     MuxInUse,
 }
 
+impl<E: core::fmt::Debug> core::fmt::Display for ScanError<E> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::InvalidChannel(c) => write!(f, "no mux channel {c}"),
+            Self::Select { channel, error } => {
+                write!(f, "mux did not select channel {channel}: {error:?}")
+            }
+            Self::Probe { channel, error } => {
+                write!(f, "bus error probing channel {channel}: {error:?}")
+            }
+            Self::MuxInUse => f.write_str("mux in use"),
+        }
+    }
+}
+
 impl<E> ScanError<E> {
     fn from_mux(error: xca9548a::Error<E>, wrap: impl FnOnce(E) -> Self) -> Self
     where

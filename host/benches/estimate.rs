@@ -3,9 +3,10 @@
 //! pressures tiled with increasing `t_s` (100 Hz), written once. Throughput
 //! in rows. Target: at least 1 M rows/s on a 2-core machine.
 //!
-//! `OTOSENSE_BENCH_TRIAL=PATH` keeps the generated trial at PATH (made
-//! there if missing), so that `cargo xtask bench` runs the numpy + pandas
-//! peer on the very same file.
+//! `OTOSENSE_BENCH_DIR=DIR` keeps the generated trial as `DIR/trial-1m.csv`
+//! (made there if missing) and otosense's estimates of it as
+//! `DIR/otosense-estimates.csv`, so that `cargo xtask bench` runs the numpy
+//! + pandas peer on the very same file and checks it against these.
 
 use std::{
     io::{BufWriter, Read, Write},
@@ -59,16 +60,16 @@ fn generate(path: &Path) -> std::io::Result<()> {
 }
 
 fn estimate(c: &mut Criterion) {
-    let dir = tempfile::tempdir().expect("a temporary directory");
-    let trial = match std::env::var_os("OTOSENSE_BENCH_TRIAL") {
-        Some(path) => PathBuf::from(path),
-        None => dir.path().join("trial.csv"),
-    };
+    let temporary = tempfile::tempdir().expect("a temporary directory");
+    let dir = std::env::var_os("OTOSENSE_BENCH_DIR")
+        .map_or(temporary.path().to_path_buf(), PathBuf::from);
+    std::fs::create_dir_all(&dir).expect("cannot make the bench directory");
+    let trial = dir.join("trial-1m.csv");
     if !trial.exists() {
         generate(&trial).expect("cannot write the generated trial");
     }
     let calibration = sample("calibration.toml");
-    let output = dir.path().join("estimates.csv");
+    let output = dir.join("otosense-estimates.csv");
     let summary = run(&calibration, &trial, &output, None, Zero::Off).expect("estimate runs");
     assert_eq!(summary.rows, ROWS as u64);
 

@@ -8,4 +8,5 @@ pub mod error;
 pub mod estimates;
 pub mod monitor;
 pub mod progress;
+pub mod pty;
 pub mod table;

@@ -6,7 +6,7 @@ use clap::{Parser, Subcommand};
 use estimator_core::Geometry;
 use otosense::{
     calfile,
-    cmd::{calibrate, estimate, evaluate, flash, monitor, plot, upload},
+    cmd::{calibrate, demo, estimate, evaluate, flash, monitor, plot, sim, upload},
     error::Result,
 };
 
@@ -80,6 +80,11 @@ enum Command {
 
     // At the rig: the device's link, its calibration and firmware, and figures.
     /// Live dashboard of the device's stream; optionally log it (CSV, MCAP).
+    #[command(
+        after_help = "Keys: q or Esc quits. Ctrl-C stops cleanly too: the files are \
+                            flushed and finished. An unplugged device is looked for again every \
+                            0.5 s. Without a terminal on stdout, status lines are printed."
+    )]
     Monitor {
         /// Serial port or pseudo-terminal; default: the Teensy, found by USB id 16C0:0483.
         #[arg(long, value_name = "PATH")]
@@ -114,6 +119,35 @@ enum Command {
         #[arg(long, value_name = "S", value_parser = seconds, default_value = "30")]
         wait: Duration,
     },
+    /// The virtual rig: the firmware's device loop on a simulated robot, streaming on a
+    /// pseudo-terminal whose path is the first line printed (open it with `monitor --port`).
+    Sim {
+        #[command(flatten)]
+        rig: RigArgs,
+        /// Stop after S seconds; default: run until Ctrl-C.
+        #[arg(long, value_name = "S", value_parser = seconds)]
+        duration: Option<Duration>,
+        /// Write the ground truth of every frame sent (CSV, by seq).
+        #[arg(long, value_name = "FILE")]
+        truth: Option<PathBuf>,
+    },
+    /// The whole system with no hardware: the virtual rig and the live monitor together.
+    Demo {
+        #[command(flatten)]
+        rig: RigArgs,
+        /// Record the estimates CSV.
+        #[arg(long, value_name = "FILE")]
+        log: Option<PathBuf>,
+        /// Record an MCAP file.
+        #[arg(long, value_name = "FILE")]
+        mcap: Option<PathBuf>,
+        /// Status lines instead of the dashboard.
+        #[arg(long)]
+        headless: bool,
+        /// Stop after S seconds; default: until q or Ctrl-C.
+        #[arg(long, value_name = "S", value_parser = seconds)]
+        duration: Option<Duration>,
+    },
     /// Plot estimates (against a trial's reference) over time, alarms shaded, as PNG.
     Plot {
         /// Estimates written by `estimate` or `monitor --log`.
@@ -129,6 +163,68 @@ enum Command {
         #[arg(long, value_name = "WxH", value_parser = pixels)]
         size: Option<(u32, u32)>,
     },
+}
+
+/// The virtual rig's robot and what it does.
+#[derive(clap::Args)]
+struct RigArgs {
+    /// The robot's model, and the device's calibration; default: the sample robot.
+    #[arg(long, value_name = "CALIBRATION")]
+    calibration: Option<PathBuf>,
+    /// Amplitude of the lumen's translation of the robot (mm).
+    #[arg(long, value_name = "MM", default_value_t = virtual_rig::Script::default().translation_mm)]
+    translation_mm: f64,
+    /// Amplitude of its tilt (degrees); above about 5° the tip leaves the 1.45 mm target now and then.
+    #[arg(long, value_name = "DEG", default_value_t = virtual_rig::Script::default().rotation_deg)]
+    rotation_deg: f64,
+    /// Pressure sensor noise, standard deviation (kPa).
+    #[arg(long, value_name = "KPA", default_value_t = virtual_rig::Script::default().noise_kpa)]
+    noise_kpa: f64,
+    /// Every sensor's offset since calibration, as a change of weather (kPa).
+    #[arg(long, value_name = "KPA", default_value_t = 0.0)]
+    offset_kpa: f64,
+    /// Seed of the noise and the motion.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    seed: u64,
+    /// Inject a fault: AT_S:WHAT[:UNTIL_S], WHAT = sensorN-missing | sensorN-busy |
+    /// sensorN-error | pump-silent | pump-refuse (repeatable).
+    #[arg(long = "fault", value_name = "SPEC")]
+    faults: Vec<sim::FaultPlan>,
+}
+
+/// The sample robot, compiled in so that the rig runs from anywhere.
+const SAMPLE_CALIBRATION: &str = include_str!("../../data/sample/calibration.toml");
+
+impl RigArgs {
+    fn options(
+        self,
+        duration: Option<Duration>,
+        truth: Option<PathBuf>,
+    ) -> Result<sim::SimOptions> {
+        let calibration = match &self.calibration {
+            Some(path) => sim::load(path)?,
+            None => ::calfile::parse(SAMPLE_CALIBRATION)
+                .map_err(|e| {
+                    otosense::error::Error::Device(format!("the built-in calibration: {e}"))
+                })?
+                .calibration()
+                .clone(),
+        };
+        Ok(sim::SimOptions {
+            calibration,
+            script: virtual_rig::Script {
+                translation_mm: self.translation_mm,
+                rotation_deg: self.rotation_deg,
+                noise_kpa: self.noise_kpa,
+                offset_kpa: self.offset_kpa,
+                seed: self.seed,
+                ..virtual_rig::Script::default()
+            },
+            faults: self.faults,
+            duration_s: duration.map(|d| d.as_secs_f64()),
+            truth,
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -232,6 +328,30 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => upload::run(&calibration, port.as_deref(), baud),
         Command::Flash { hex, wait } => flash::run(hex.as_deref(), wait),
+
+        // Without hardware.
+        Command::Sim {
+            rig,
+            duration,
+            truth,
+        } => sim::run(&rig.options(duration, truth)?),
+        Command::Demo {
+            rig,
+            log,
+            mcap,
+            headless,
+            duration,
+        } => demo::run(
+            rig.options(None, None)?,
+            monitor::Options {
+                port: None,
+                log,
+                mcap,
+                headless,
+                duration,
+                baud: 115_200,
+            },
+        ),
         Command::Plot {
             estimates,
             reference,

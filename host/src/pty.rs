@@ -4,14 +4,15 @@
 
 use std::{
     convert::Infallible,
-    os::fd::{AsFd, OwnedFd},
+    fs::File,
+    os::{fd::AsFd, unix::fs::OpenOptionsExt},
     path::PathBuf,
 };
 
 use nix::{
     fcntl::{FcntlArg, OFlag, fcntl},
     poll::{PollFd, PollFlags, PollTimeout, poll},
-    pty::{OpenptyResult, openpty},
+    pty::{PtyMaster, grantpt, posix_openpt, ptsname_r, unlockpt},
     sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr},
 };
 
@@ -19,9 +20,12 @@ use crate::error::{Error, Result};
 
 /// The rig's end of a pseudo-terminal.
 pub struct PtyPort {
-    master: OwnedFd,
+    /// Close-on-exec: a child process holding it would keep the terminal
+    /// from hanging up when the rig stops, and a monitor would never see
+    /// the disconnect.
+    master: PtyMaster,
     /// Kept open so that the link survives monitors coming and going.
-    _slave: OwnedFd,
+    _slave: File,
     path: PathBuf,
 }
 
@@ -29,16 +33,31 @@ impl PtyPort {
     /// Opens a new pseudo-terminal in raw mode (no echo, no line editing:
     /// the frames are binary).
     pub fn open() -> Result<Self> {
-        let device = |what: &str, e: nix::Error| Error::Device(format!("pseudo-terminal: {what}: {e}"));
-        let OpenptyResult { master, slave } = openpty(None, None).map_err(|e| device("open", e))?;
+        let device =
+            |what: &str, e: nix::Error| Error::Device(format!("pseudo-terminal: {what}: {e}"));
+        let master = posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY | OFlag::O_CLOEXEC)
+            .map_err(|e| device("open", e))?;
+        grantpt(&master).map_err(|e| device("grant", e))?;
+        unlockpt(&master).map_err(|e| device("unlock", e))?;
+        let path = PathBuf::from(ptsname_r(&master).map_err(|e| device("name", e))?);
+        // std opens close-on-exec.
+        let slave = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags(nix::libc::O_NOCTTY)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
         let mut attrs = tcgetattr(&slave).map_err(|e| device("get attributes", e))?;
         cfmakeraw(&mut attrs);
         tcsetattr(&slave, SetArg::TCSANOW, &attrs).map_err(|e| device("set raw mode", e))?;
         let flags = fcntl(&master, FcntlArg::F_GETFL).map_err(|e| device("get flags", e))?;
         let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
         fcntl(&master, FcntlArg::F_SETFL(flags)).map_err(|e| device("set non-blocking", e))?;
-        let path = nix::unistd::ttyname(&slave).map_err(|e| device("name", e))?;
-        Ok(Self { master, _slave: slave, path })
+        Ok(Self {
+            master,
+            _slave: slave,
+            path,
+        })
     }
 
     /// The slave's path, `/dev/pts/N`.

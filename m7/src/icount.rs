@@ -74,7 +74,12 @@ pub fn check(counter: &mut Counter) -> Result<u32, Overflow> {
     counter.per_call(&mut || {
         // SAFETY: no-ops only.
         unsafe {
-            core::arch::asm!(".rept 38", "nop", ".endr", options(nomem, nostack, preserves_flags))
+            core::arch::asm!(
+                ".rept 38",
+                "nop",
+                ".endr",
+                options(nomem, nostack, preserves_flags)
+            )
         }
     })
 }

@@ -48,23 +48,32 @@ fn main() -> ! {
             false
         }
     };
-    debug::exit(if ok {
-        debug::EXIT_SUCCESS
-    } else {
-        debug::EXIT_FAILURE
-    });
-    loop {}
+    exit(ok)
 }
 
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo) -> ! {
     say!("error panic: {info}");
-    debug::exit(debug::EXIT_FAILURE);
-    loop {}
+    exit(false)
+}
+
+/// Ends the run with semihosting's exit code, QEMU's own.
+fn exit(ok: bool) -> ! {
+    debug::exit(if ok {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    // Reached only without a semihosting host.
+    loop {
+        cortex_m::asm::wfi();
+    }
 }
 
 /// Postcard values one after another, as `build.rs` wrote them.
-fn each<T: DeserializeOwned>(mut bytes: &'static [u8]) -> impl Iterator<Item = Result<T, &'static str>> {
+fn each<T: DeserializeOwned>(
+    mut bytes: &'static [u8],
+) -> impl Iterator<Item = Result<T, &'static str>> {
     core::iter::from_fn(move || {
         if bytes.is_empty() {
             return None;
@@ -96,10 +105,16 @@ fn run() -> Result<bool, &'static str> {
         let got = Validation::of(&vector.calibration.validate());
         if got != vector.expected {
             validation_failures += 1;
-            say!("mismatch validation {}: m7 {:?} host {:?}", vector.label, got, vector.expected);
+            say!(
+                "mismatch validation {}: m7 {:?} host {:?}",
+                vector.label,
+                got,
+                vector.expected
+            );
         }
         if !estimators.is_full() {
-            let estimator = Estimator::new(vector.calibration).map_err(|_| "step calibration refused")?;
+            let estimator =
+                Estimator::new(vector.calibration).map_err(|_| "step calibration refused")?;
             let _ = estimators.push(estimator);
         }
     }
@@ -110,7 +125,8 @@ fn run() -> Result<bool, &'static str> {
     // The step and the frame, on every vector.
     let mut tally = check::Tally::new();
     let (mut frames, mut frame_failures) = (0u32, 0u32);
-    let mut worst: (u32, Vec<u8, { vectors::LABEL_MAX }>) = (0, Vec::new());
+    let mut worst = (0u32, heapless::String::<{ vectors::LABEL_MAX }>::new());
+    let mut step_stack = 0usize;
     let mut typical = None;
     let mut buf = [0u8; MAX_DEVICE_FRAME_LEN];
     for (seq, vector) in each::<StepVector>(STEPS).enumerate() {
@@ -124,57 +140,77 @@ fn run() -> Result<bool, &'static str> {
         };
         let reading = vector.reading();
         let estimate = step::step(estimator, &settings, &reading);
-        if let Some(what) = tally.add(&Outcome::of(&estimate), &vector.host, &vector.reference) {
-            if tally.failures <= SHOWN {
-                say!("mismatch step {} {what}: m7 {:?} host {:?} ref {:?}", vector.label, Outcome::of(&estimate), vector.host, vector.reference);
-            }
+        if let Some(what) = tally.add(&Outcome::of(&estimate), &vector.host, &vector.reference)
+            && tally.failures <= SHOWN
+        {
+            say!(
+                "mismatch step {} {what}: m7 {:?} host {:?} ref {:?}",
+                vector.label,
+                Outcome::of(&estimate),
+                vector.host,
+                vector.reference
+            );
         }
         let message = frame(seq as u32, &reading, &estimate, estimator.len());
         frames += 1;
         let encoded = protocol::encode(&message, &mut buf).map_err(|_| "frame too long")?;
         if encoded != vector.frame.as_slice() {
             frame_failures += 1;
-            say!("mismatch frame {}: m7 {:02x?} host {:02x?}", vector.label, encoded, vector.frame);
+            say!(
+                "mismatch frame {}: m7 {:02x?} host {:02x?}",
+                vector.label,
+                encoded,
+                vector.frame
+            );
         }
 
+        let mut once = || {
+            black_box(step::step(
+                black_box(estimator),
+                black_box(&settings),
+                black_box(&reading),
+            ));
+        };
         let insns = counter
-            .per_call(&mut || {
-                black_box(step::step(black_box(estimator), black_box(&settings), black_box(&reading)));
-            })
+            .per_call(&mut once)
             .map_err(|_| "step count overflowed")?;
         if insns > worst.0 {
-            worst = (insns, Vec::from_slice(vector.label.as_bytes()).unwrap_or_default());
+            worst = (insns, vector.label.clone());
         }
+        let bytes = stack::used(&mut once).map_err(|_| "stack window exceeded")?;
+        step_stack = step_stack.max(bytes);
         if typical.is_none() {
             say!("typical {}", vector.label);
-            typical = Some((insns, settings, reading, message));
+            typical = Some((insns, message));
         }
     }
     tally.report();
     say!("vectors frames {frames} mismatches {frame_failures}");
     failures += tally.failures + frame_failures;
-    let (step_insns, settings, reading, message) = typical.ok_or("no step vectors")?;
+    let (step_insns, message) = typical.ok_or("no step vectors")?;
 
-    // Instruction counts and stack of the three operations.
+    // Instruction counts and stack of the other operations.
     let check = icount::check(&mut counter).map_err(|_| "check count overflowed")?;
     say!("count method_check {check} {}", icount::CHECK_INSNS);
     say!("count step_typical {step_insns}");
-    say!(
-        "count step_worst {} {}",
-        worst.0,
-        core::str::from_utf8(&worst.1).unwrap_or("?")
-    );
+    say!("count step_worst {} {}", worst.0, worst.1);
+    say!("stack step {step_stack}");
     let calibration = sample.calibration();
     let validate = &mut || {
         let _ = black_box(black_box(calibration).validate());
     };
     let encode = &mut || {
-        let _ = black_box(protocol::encode(black_box(&message), black_box(&mut buf)).map(|f| f.len()));
+        let _ =
+            black_box(protocol::encode(black_box(&message), black_box(&mut buf)).map(|f| f.len()));
     };
-    let insns = counter.per_call(validate).map_err(|_| "validate count overflowed")?;
+    let insns = counter
+        .per_call(validate)
+        .map_err(|_| "validate count overflowed")?;
     say!("count validate {insns}");
     // What committing an upload takes: decode the blob, validate, build.
-    let upload = || postcard::from_bytes::<Calibration<f32>>(BLOB).map(|c| Estimator::new(c).is_ok());
+    let upload = || {
+        postcard::from_bytes::<Calibration<f32>>(black_box(BLOB)).map(|c| Estimator::new(c).is_ok())
+    };
     if upload() != Ok(true) {
         failures += 1;
         say!("mismatch upload: the sample calibration's blob does not decode and validate");
@@ -182,16 +218,20 @@ fn run() -> Result<bool, &'static str> {
     let upload = &mut || {
         let _ = black_box(upload());
     };
-    let insns = counter.per_call(upload).map_err(|_| "upload count overflowed")?;
+    let insns = counter
+        .per_call(upload)
+        .map_err(|_| "upload count overflowed")?;
     say!("count upload {insns}");
-    let insns = counter.per_call(encode).map_err(|_| "encode count overflowed")?;
+    let insns = counter
+        .per_call(encode)
+        .map_err(|_| "encode count overflowed")?;
     say!("count encode {insns}");
 
-    let step = &mut || {
-        black_box(step::step(black_box(sample), black_box(&settings), black_box(&reading)));
-    };
-    let operations: [(&str, &mut dyn FnMut()); 4] =
-        [("step", step), ("encode", encode), ("validate", validate), ("upload", upload)];
+    let operations: [(&str, &mut dyn FnMut()); 3] = [
+        ("encode", encode),
+        ("validate", validate),
+        ("upload", upload),
+    ];
     for (name, f) in operations {
         let bytes = stack::used(f).map_err(|_| "stack window exceeded")?;
         say!("stack {name} {bytes}");

@@ -8,14 +8,22 @@ use estimator_core::{Estimate, Estimator, Reading, Settings};
 /// One estimate, as the device loop runs it.
 #[cfg(not(feature = "regression-pinv"))]
 #[inline(never)]
-pub fn step(estimator: &Estimator<f32>, settings: &Settings<f32>, reading: &Reading<f32>) -> Estimate<f32> {
+pub fn step(
+    estimator: &Estimator<f32>,
+    settings: &Settings<f32>,
+    reading: &Reading<f32>,
+) -> Estimate<f32> {
     estimator.step(settings, reading)
 }
 
 /// One estimate with the deliberate regression: `u = K⁺ w` by SVD.
 #[cfg(feature = "regression-pinv")]
 #[inline(never)]
-pub fn step(estimator: &Estimator<f32>, settings: &Settings<f32>, reading: &Reading<f32>) -> Estimate<f32> {
+pub fn step(
+    estimator: &Estimator<f32>,
+    settings: &Settings<f32>,
+    reading: &Reading<f32>,
+) -> Estimate<f32> {
     use estimator_core::{MAX_ACTUATORS, tip_mm};
     use nalgebra::Vector4;
 
@@ -24,10 +32,13 @@ pub fn step(estimator: &Estimator<f32>, settings: &Settings<f32>, reading: &Read
         return e;
     }
     let mut k = [0.0f32; MAX_ACTUATORS];
-    for (k, (a, &v)) in k
-        .iter_mut()
-        .zip(estimator.calibration().actuators.iter().zip(&reading.volumes_ul))
-    {
+    for (k, (a, &v)) in k.iter_mut().zip(
+        estimator
+            .calibration()
+            .actuators
+            .iter()
+            .zip(&reading.volumes_ul),
+    ) {
         *k = a.stiffness_n_per_mm.eval(v);
     }
     let stiffness = estimator.geometry().stiffness(&k[..estimator.len()]);

@@ -7,13 +7,26 @@ use otosense::cmd::{estimate, evaluate};
 
 /// The sample recording shipped in the repository (gzip CSV).
 pub fn sample(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/sample").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/sample")
+        .join(name)
 }
 
 /// The sample trials: contact, translation, rotation.
 pub const TRIALS: [&str; 13] = [
-    "contact_d0.5", "contact_d1.0", "contact_d1.5", "contact_d2.0", "trans_1", "trans_2", "trans_3",
-    "trans_4", "trans_5", "trans_6", "rot_1", "rot_2", "rot_3",
+    "contact_d0.5",
+    "contact_d1.0",
+    "contact_d1.5",
+    "contact_d2.0",
+    "trans_1",
+    "trans_2",
+    "trans_3",
+    "trans_4",
+    "trans_5",
+    "trans_6",
+    "rot_1",
+    "rot_2",
+    "rot_3",
 ];
 
 /// Estimates `trial` with `calibration` into `dir` and evaluates it against
@@ -30,4 +43,30 @@ pub fn estimate_and_evaluate(
     estimate::run(calibration, &input, &output, threshold_mn, zero).expect("estimate");
     let geometry = estimator_core::Geometry::paper();
     evaluate::evaluate(&output, &input, &geometry).expect("evaluate")
+}
+
+/// The `otosense` binary of this build (built first if it is not there:
+/// `cargo test -p system-tests` alone does not build other packages' binaries).
+pub fn otosense_bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // <target>/<profile>/deps/<test> → <target>/<profile>/otosense
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target layout")
+        .to_path_buf();
+    let bin = profile_dir.join("otosense");
+    let release = profile_dir.file_name().is_some_and(|n| n == "release");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut build = std::process::Command::new(cargo);
+    build.args(["build", "--quiet", "-p", "host", "--bin", "otosense"]);
+    if release {
+        build.arg("--release");
+    }
+    if let Some(target) = profile_dir.parent() {
+        build.env("CARGO_TARGET_DIR", target);
+    }
+    let status = build.status().expect("run cargo build");
+    assert!(status.success(), "cargo build -p host failed");
+    bin
 }

@@ -29,7 +29,11 @@ fn through(xs: &[f64], ys: &[f64]) -> Curve<f64> {
 }
 
 fn numbers(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 /// The true functions, with the project's noise floors (the threshold is a
@@ -102,10 +106,19 @@ fn plain() -> Calibration<f64> {
     let col = |t: &Table, n: &str| t.header.require(n).unwrap();
     let mut actuators = heapless::Vec::new();
     for act in 1..=6usize {
-        let (ia, iv, ip) = (col(&inflation, "actuator"), col(&inflation, "volume_ul"), col(&inflation, "pressure_kpa"));
+        let (ia, iv, ip) = (
+            col(&inflation, "actuator"),
+            col(&inflation, "volume_ul"),
+            col(&inflation, "pressure_kpa"),
+        );
         let rows: Vec<(f64, f64)> = (0..inflation.rows.len())
             .filter(|&r| inflation.number(r, ia).unwrap() == act as f64)
-            .map(|r| (inflation.number(r, iv).unwrap(), inflation.number(r, ip).unwrap()))
+            .map(|r| {
+                (
+                    inflation.number(r, iv).unwrap(),
+                    inflation.number(r, ip).unwrap(),
+                )
+            })
             .collect();
         let vmax = rows.iter().map(|r| r.0).fold(0.0, f64::max);
         let mut fit = SplineFit::new(1, 0.0, vmax).unwrap();
@@ -125,9 +138,17 @@ fn plain() -> Calibration<f64> {
         for r in (0..loading.rows.len()).filter(|&r| loading.number(r, la).unwrap() == act as f64) {
             let v = loading.number(r, lv).unwrap();
             let pe = loading.number(r, lp).unwrap() - p_int(v);
-            let (f, c) = (loading.number(r, lf).unwrap(), loading.number(r, lc).unwrap());
+            let (f, c) = (
+                loading.number(r, lf).unwrap(),
+                loading.number(r, lc).unwrap(),
+            );
             let s = levels.entry(v.to_bits()).or_default();
-            *s = [s[0] + pe * f, s[1] + pe * pe, s[2] + c * f * 1e-3, s[3] + c * c];
+            *s = [
+                s[0] + pe * f,
+                s[1] + pe * pe,
+                s[2] + c * f * 1e-3,
+                s[3] + c * c,
+            ];
         }
         let v: Vec<f64> = levels.keys().map(|&k| f64::from_bits(k)).collect();
         let a: Vec<f64> = levels.values().map(|s| s[0] / s[1]).collect();
@@ -145,13 +166,19 @@ fn plain() -> Calibration<f64> {
             stiffness_n_per_mm: quadratic(polyfit2(&v, &k), 0.0, vmax),
         });
     }
-    Calibration { version: CALIBRATION_VERSION, id: 2, sensor_range_kpa: MPRLS0025PA_RANGE_KPA, actuators }
+    Calibration {
+        version: CALIBRATION_VERSION,
+        id: 2,
+        sensor_range_kpa: MPRLS0025PA_RANGE_KPA,
+        actuators,
+    }
 }
 
 fn write(dir: &Path, name: &str, c: &Calibration<f64>) -> std::path::PathBuf {
     let path = dir.join(name);
     std::fs::write(&path, calfile::to_toml(c).unwrap()).unwrap();
-    calfile::parse(&std::fs::read_to_string(&path).unwrap()).expect("baseline calibration is valid");
+    calfile::parse(&std::fs::read_to_string(&path).unwrap())
+        .expect("baseline calibration is valid");
     path
 }
 
@@ -180,18 +207,28 @@ fn at_least_as_good_as_the_paper_and_within_three_times_the_oracle() {
         ];
         if kind == "contact" {
             let acc = runs[1].contact_accuracy.unwrap();
-            println!("{trial}: contact accuracy {:.2} % (plain {:.2} %)", acc * 100.0, runs[2].contact_accuracy.unwrap() * 100.0);
+            println!(
+                "{trial}: contact accuracy {:.2} % (plain {:.2} %)",
+                acc * 100.0,
+                runs[2].contact_accuracy.unwrap() * 100.0
+            );
             assert!(acc >= 0.97, "{trial}: contact accuracy {acc}");
         }
-        for (q, _) in &runs[1].quantities {
-            let n = TRIALS.iter().filter(|t| t.starts_with(kind.as_str())).count() as f64;
+        for q in runs[1].quantities.keys() {
+            let n = TRIALS
+                .iter()
+                .filter(|t| t.starts_with(kind.as_str()))
+                .count() as f64;
             let entry = table.entry((kind.clone(), q.clone())).or_default();
             for (slot, run) in entry.iter_mut().zip(&runs) {
                 *slot += run.quantities[q].mae / n;
             }
         }
     }
-    println!("{:<8} {:<8} {:>10} {:>10} {:>10} {:>8} {:>8}", "trials", "quantity", "oracle", "project", "plain", "/oracle", "/plain");
+    println!(
+        "{:<8} {:<8} {:>10} {:>10} {:>10} {:>8} {:>8}",
+        "trials", "quantity", "oracle", "project", "plain", "/oracle", "/plain"
+    );
     let mut failures = Vec::new();
     for ((kind, q), [oracle, ours, plain]) in &table {
         println!(
@@ -200,7 +237,9 @@ fn at_least_as_good_as_the_paper_and_within_three_times_the_oracle() {
             ours / plain
         );
         if ours > plain || *ours > 3.0 * oracle {
-            failures.push(format!("{kind} {q}: oracle {oracle:.4}, ours {ours:.4}, plain {plain:.4}"));
+            failures.push(format!(
+                "{kind} {q}: oracle {oracle:.4}, ours {ours:.4}, plain {plain:.4}"
+            ));
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");
@@ -211,13 +250,39 @@ fn ambient_zeroing_cancels_pressure_drift() {
     let dir = tempfile::tempdir().unwrap();
     let cal = sample("calibration.toml");
     let force_error = |e: &otosense::cmd::evaluate::Evaluation| {
-        (1..=6).map(|i| e.quantities[&format!("f{i}_mn")].mae).sum::<f64>() / 6.0
+        (1..=6)
+            .map(|i| e.quantities[&format!("f{i}_mn")].mae)
+            .sum::<f64>()
+            / 6.0
     };
-    let clean = force_error(&estimate_and_evaluate(dir.path(), &cal, "contact_d1.0", None, Zero::Auto));
-    let zeroed = force_error(&estimate_and_evaluate(dir.path(), &cal, "drift_d1.0", None, Zero::Auto));
-    let raw = force_error(&estimate_and_evaluate(dir.path(), &cal, "drift_d1.0", None, Zero::Off));
-    println!("force MAE: contact_d1.0 {clean:.3} mN, drift zeroed {zeroed:.3} mN, drift unzeroed {raw:.3} mN");
-    assert!((zeroed - clean).abs() <= 0.15 * clean, "{zeroed} vs {clean}");
+    let clean = force_error(&estimate_and_evaluate(
+        dir.path(),
+        &cal,
+        "contact_d1.0",
+        None,
+        Zero::Auto,
+    ));
+    let zeroed = force_error(&estimate_and_evaluate(
+        dir.path(),
+        &cal,
+        "drift_d1.0",
+        None,
+        Zero::Auto,
+    ));
+    let raw = force_error(&estimate_and_evaluate(
+        dir.path(),
+        &cal,
+        "drift_d1.0",
+        None,
+        Zero::Off,
+    ));
+    println!(
+        "force MAE: contact_d1.0 {clean:.3} mN, drift zeroed {zeroed:.3} mN, drift unzeroed {raw:.3} mN"
+    );
+    assert!(
+        (zeroed - clean).abs() <= 0.15 * clean,
+        "{zeroed} vs {clean}"
+    );
     assert!(raw > 10.0 * clean, "{raw} vs {clean}");
 }
 
@@ -225,7 +290,13 @@ fn ambient_zeroing_cancels_pressure_drift() {
 fn the_shipped_calibration_is_what_calibrate_makes_of_the_sample() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cal.toml");
-    calibrate::run(&sample("inflation.csv.gz"), &sample("loading.csv.gz"), None, &out).unwrap();
+    calibrate::run(
+        &sample("inflation.csv.gz"),
+        &sample("loading.csv.gz"),
+        None,
+        &out,
+    )
+    .unwrap();
     assert_eq!(
         std::fs::read_to_string(out).unwrap(),
         std::fs::read_to_string(sample("calibration.toml")).unwrap(),

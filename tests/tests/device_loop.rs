@@ -27,9 +27,15 @@ fn send(port: &MemoryPort, message: &HostMessage) {
     port.send(protocol::encode(message, &mut buf).unwrap());
 }
 
-fn received(port: &MemoryPort, decoder: &mut Decoder<DeviceMessage, MAX_DEVICE_FRAME_LEN>) -> Vec<DeviceMessage> {
+fn received(
+    port: &MemoryPort,
+    decoder: &mut Decoder<DeviceMessage, MAX_DEVICE_FRAME_LEN>,
+) -> Vec<DeviceMessage> {
     let bytes = port.take();
-    decoder.push(&bytes).map(|m| m.expect("clean link")).collect()
+    decoder
+        .push(&bytes)
+        .map(|m| m.expect("clean link"))
+        .collect()
 }
 
 fn frames(messages: &[DeviceMessage]) -> Vec<EstimateFrame> {
@@ -49,14 +55,25 @@ fn same(a: f32, b: f32) -> bool {
 #[test]
 fn frames_carry_exactly_what_the_core_estimates() {
     let mut rig = rig(Script::default());
-    let (mut host, mut device_end) = MemoryPort::pair(1 << 20);
+    let (host, mut device_end) = MemoryPort::pair(1 << 20);
     send(&host, &HostMessage::StartStream);
     let cycles = rig.run(6_000_000, STEP_US, &mut device_end);
     let mut decoder = Decoder::new();
-    let messages = received(&mut host, &mut decoder);
-    assert!(matches!(messages.first(), Some(DeviceMessage::Hello { n_actuators: 6, .. })), "{:?}", messages.first());
+    let messages = received(&host, &mut decoder);
+    assert!(
+        matches!(
+            messages.first(),
+            Some(DeviceMessage::Hello { n_actuators: 6, .. })
+        ),
+        "{:?}",
+        messages.first()
+    );
     let frames = frames(&messages);
-    assert_eq!(frames.len(), cycles.len(), "one frame per cycle, none dropped");
+    assert_eq!(
+        frames.len(),
+        cycles.len(),
+        "one frame per cycle, none dropped"
+    );
     // At least 180 frames a second of device time.
     let span_s = (frames.last().unwrap().t_us - frames[0].t_us) as f64 * 1e-6;
     let rate = (frames.len() - 1) as f64 / span_s;
@@ -82,11 +99,37 @@ fn frames_carry_exactly_what_the_core_estimates() {
         for (a, b) in f.forces_mn.iter().zip(&e.forces_mn) {
             assert!(same(*a, *b), "frame {k}: {a} vs {b}");
         }
-        let w = [e.wrench.fx_mn, e.wrench.fy_mn, e.wrench.tx_nmm, e.wrench.ty_nmm];
-        let fw = [f.wrench.fx_mn, f.wrench.fy_mn, f.wrench.tx_nmm, f.wrench.ty_nmm];
-        let d = [e.deflection.dx_mm, e.deflection.dy_mm, e.deflection.thx_rad, e.deflection.thy_rad];
-        let fd = [f.deflection.dx_mm, f.deflection.dy_mm, f.deflection.thx_rad, f.deflection.thy_rad];
-        assert!(w.iter().zip(fw).chain(d.iter().zip(fd)).all(|(a, b)| same(*a, b)), "frame {k}");
+        let w = [
+            e.wrench.fx_mn,
+            e.wrench.fy_mn,
+            e.wrench.tx_nmm,
+            e.wrench.ty_nmm,
+        ];
+        let fw = [
+            f.wrench.fx_mn,
+            f.wrench.fy_mn,
+            f.wrench.tx_nmm,
+            f.wrench.ty_nmm,
+        ];
+        let d = [
+            e.deflection.dx_mm,
+            e.deflection.dy_mm,
+            e.deflection.thx_rad,
+            e.deflection.thy_rad,
+        ];
+        let fd = [
+            f.deflection.dx_mm,
+            f.deflection.dy_mm,
+            f.deflection.thx_rad,
+            f.deflection.thy_rad,
+        ];
+        assert!(
+            w.iter()
+                .zip(fw)
+                .chain(d.iter().zip(fd))
+                .all(|(a, b)| same(*a, b)),
+            "frame {k}"
+        );
         assert!(same(f.tip_mm, e.tip_mm));
     }
 }
@@ -118,7 +161,10 @@ fn estimates_follow_the_robots_true_forces_and_deflection() {
 
 #[test]
 fn the_alarm_follows_the_tip_within_one_cycle_without_chatter() {
-    let mut rig = rig(Script { rotation_deg: 6.0, ..Script::default() });
+    let mut rig = rig(Script {
+        rotation_deg: 6.0,
+        ..Script::default()
+    });
     let (_host, mut port) = MemoryPort::pair(1 << 20);
     let cycles = rig.run(20_000_000, STEP_US, &mut port);
     let (mut unsafe_cycles, mut raised_to_cleared, mut edges) = (0, 0, 0);
@@ -136,7 +182,11 @@ fn the_alarm_follows_the_tip_within_one_cycle_without_chatter() {
             safe_run = 0;
         }
         if safe_run >= 20 {
-            assert!(!c.alarm, "cycle {}: safe for 20 cycles but still raised", c.seq);
+            assert!(
+                !c.alarm,
+                "cycle {}: safe for 20 cycles but still raised",
+                c.seq
+            );
         }
         if w[0].alarm != c.alarm {
             edges += 1;
@@ -148,7 +198,11 @@ fn the_alarm_follows_the_tip_within_one_cycle_without_chatter() {
     assert!(unsafe_cycles > 50, "the script takes the tip past 1.45 mm");
     assert!(raised_to_cleared >= 2, "and back");
     // No chatter: every raised period lasts at least the clear hold.
-    assert!(edges < cycles.len() / 20, "{edges} edges in {} cycles", cycles.len());
+    assert!(
+        edges < cycles.len() / 20,
+        "{edges} edges in {} cycles",
+        cycles.len()
+    );
     let last = cycles.last().unwrap();
     assert_eq!(rig.alarm_pin_high(), last.alarm);
     assert_eq!(rig.led_on(), last.alarm);
@@ -157,25 +211,50 @@ fn the_alarm_follows_the_tip_within_one_cycle_without_chatter() {
 /// Runs a deployed rig, injects a fault, checks it is flagged and alarmed in
 /// the next cycle, removes it and checks it clears.
 fn fault_round_trip(fault: Fault, inject: impl Fn(&Rig<6>, bool)) {
-    let mut rig = rig(Script { translation_mm: 0.0, rotation_deg: 0.0, ..Script::default() });
+    let mut rig = rig(Script {
+        translation_mm: 0.0,
+        rotation_deg: 0.0,
+        ..Script::default()
+    });
     let (_host, mut port) = MemoryPort::pair(1 << 20);
     let before = rig.run(4_000_000, STEP_US, &mut port);
     let settled = before.last().unwrap();
-    assert!(settled.faults.is_empty() && !settled.alarm, "{:?} {}", settled.faults, settled.alarm);
+    assert!(
+        settled.faults.is_empty() && !settled.alarm,
+        "{:?} {}",
+        settled.faults,
+        settled.alarm
+    );
     inject(&rig, true);
     let during = rig.run(200_000, STEP_US, &mut port);
     // Within one cycle of the fault's cause (the sensor's own timeout, or the
     // pump's staleness limit, counts from when the cause can be seen).
-    let first = during.iter().position(|c| c.faults.contains(fault)).expect("fault reported");
+    let first = during
+        .iter()
+        .position(|c| c.faults.contains(fault))
+        .expect("fault reported");
     assert!(during[first].alarm, "raised with the fault");
-    assert!(during[first..].iter().all(|c| c.faults.contains(fault) && c.alarm));
+    assert!(
+        during[first..]
+            .iter()
+            .all(|c| c.faults.contains(fault) && c.alarm)
+    );
     inject(&rig, false);
     let after = rig.run(300_000, STEP_US, &mut port);
-    let cleared = after.iter().position(|c| !c.faults.contains(fault)).expect("fault clears");
+    let cleared = after
+        .iter()
+        .position(|c| !c.faults.contains(fault))
+        .expect("fault clears");
     assert!(cleared <= 12, "cleared after {cleared} cycles");
-    assert!(!after.last().unwrap().alarm, "alarm falls once the cause is gone");
+    assert!(
+        !after.last().unwrap().alarm,
+        "alarm falls once the cause is gone"
+    );
     let since_cause = |c: &Cycle| c.t_us - during[0].t_us;
-    println!("{fault:?}: reported {} µs after injection", since_cause(&during[first]));
+    println!(
+        "{fault:?}: reported {} µs after injection",
+        since_cause(&during[first])
+    );
 }
 
 #[test]
@@ -195,7 +274,8 @@ fn a_sensor_busy_past_its_timeout() {
 #[test]
 fn a_sensor_reporting_an_error() {
     fault_round_trip(Fault::SENSOR_ERROR, |rig, on| {
-        rig.injector().sensor(0, |f| f.error_bits = if on { 0x04 } else { 0 });
+        rig.injector()
+            .sensor(0, |f| f.error_bits = if on { 0x04 } else { 0 });
     });
     fault_round_trip(Fault::SENSOR_ERROR, |rig, on| {
         rig.injector().sensor(1, |f| f.unpowered = on);
@@ -204,13 +284,19 @@ fn a_sensor_reporting_an_error() {
 
 #[test]
 fn a_silent_pump_controller_goes_stale() {
-    fault_round_trip(Fault::PUMP_STALE, |rig, on| rig.injector().pumps(|f| f.silent = on));
+    fault_round_trip(Fault::PUMP_STALE, |rig, on| {
+        rig.injector().pumps(|f| f.silent = on)
+    });
 }
 
 #[test]
 fn a_refusing_or_garbled_pump_controller() {
-    fault_round_trip(Fault::PUMP_ERROR, |rig, on| rig.injector().pumps(|f| f.refuse = on));
-    fault_round_trip(Fault::PUMP_ERROR, |rig, on| rig.injector().pumps(|f| f.corrupt = on));
+    fault_round_trip(Fault::PUMP_ERROR, |rig, on| {
+        rig.injector().pumps(|f| f.refuse = on)
+    });
+    fault_round_trip(Fault::PUMP_ERROR, |rig, on| {
+        rig.injector().pumps(|f| f.corrupt = on)
+    });
 }
 
 #[test]
@@ -219,14 +305,22 @@ fn no_valid_calibration_is_never_safe() {
     let mut five = cal.clone();
     five.actuators.pop();
     let mut rig: Rig<6> = Rig::new(cal, &five, Script::default(), |_| {}).unwrap();
-    let (mut host, mut port) = MemoryPort::pair(1 << 20);
+    let (host, mut port) = MemoryPort::pair(1 << 20);
     send(&host, &HostMessage::StartStream);
     let cycles = rig.run(4_000_000, STEP_US, &mut port);
-    assert!(cycles.iter().all(|c| c.faults.contains(Fault::NO_CALIBRATION) && c.alarm));
-    let messages = received(&mut host, &mut Decoder::new());
+    assert!(
+        cycles
+            .iter()
+            .all(|c| c.faults.contains(Fault::NO_CALIBRATION) && c.alarm)
+    );
+    let messages = received(&host, &mut Decoder::new());
     let logged = messages.iter().any(|m| matches!(m, DeviceMessage::Log { text, .. } if text.contains("5 actuators, the rig has 6")));
     assert!(logged, "the refusal is logged");
-    assert!(frames(&messages).iter().all(|f| f.alarm && f.tip_mm.is_nan()));
+    assert!(
+        frames(&messages)
+            .iter()
+            .all(|f| f.alarm && f.tip_mm.is_nan())
+    );
 }
 
 #[test]
@@ -240,7 +334,11 @@ fn an_ill_conditioned_stiffness_raises_the_alarm() {
     let (_host, mut port) = MemoryPort::pair(1 << 20);
     let cycles = rig.run(4_000_000, STEP_US, &mut port);
     let last = cycles.last().unwrap();
-    assert!(last.estimate.status.contains(Status::ILL_CONDITIONED), "{:?}", last.estimate.status);
+    assert!(
+        last.estimate.status.contains(Status::ILL_CONDITIONED),
+        "{:?}",
+        last.estimate.status
+    );
     assert!(last.alarm);
 }
 
@@ -253,7 +351,10 @@ fn a_host_that_stops_reading_costs_frames_not_the_alarm() {
     let cycles = rig.run(5_000_000, STEP_US, &mut port);
     assert!(rig.device().frames_dropped() as usize > cycles.len() / 2);
     // The alarm and the estimates go on regardless.
-    let unsafe_before_deploy = cycles.iter().filter(|c| c.t_us < 2_000_000).all(|c| c.alarm);
+    let unsafe_before_deploy = cycles
+        .iter()
+        .filter(|c| c.t_us < 2_000_000)
+        .all(|c| c.alarm);
     assert!(unsafe_before_deploy);
     assert!(cycles.iter().any(|c| !c.alarm));
     // When the host reads again, the frames carry the count and the gap.
@@ -264,14 +365,19 @@ fn a_host_that_stops_reading_costs_frames_not_the_alarm() {
         bytes.extend(host.take());
     }
     // The first frame after the bytes the host dropped is cut: skip what fails.
-    let messages: Vec<DeviceMessage> =
-        Decoder::<DeviceMessage, MAX_DEVICE_FRAME_LEN>::new().push(&bytes).flatten().collect();
+    let messages: Vec<DeviceMessage> = Decoder::<DeviceMessage, MAX_DEVICE_FRAME_LEN>::new()
+        .push(&bytes)
+        .flatten()
+        .collect();
     let f = frames(&messages);
     assert!(!f.is_empty() && !more.is_empty());
     // Frames queued before the queue filled carry an older count; the
     // newest carry the drops, and the sequence numbers show the gap.
     assert!(f.last().unwrap().frames_dropped > 0);
-    assert!(f.windows(2).any(|w| w[1].seq > w[0].seq + 1), "a gap in seq");
+    assert!(
+        f.windows(2).any(|w| w[1].seq > w[0].seq + 1),
+        "a gap in seq"
+    );
 }
 
 #[test]
@@ -292,18 +398,24 @@ fn calibration_upload_and_settings() {
     for m in protocol::upload_messages(&postcard::to_stdvec(&bad).unwrap()).unwrap() {
         send(&host, &m);
     }
-    send(&host, &HostMessage::SetSettings(protocol::Settings {
-        contact_threshold_mn: Some(0.0),
-        lever_mm: 10.0,
-        admissible_radius_mm: 1.2,
-        alarm_clear_margin_mm: 0.1,
-    }));
-    send(&host, &HostMessage::SetSettings(protocol::Settings {
-        contact_threshold_mn: Some(f32::NAN),
-        lever_mm: 10.0,
-        admissible_radius_mm: 1.2,
-        alarm_clear_margin_mm: 0.1,
-    }));
+    send(
+        &host,
+        &HostMessage::SetSettings(protocol::Settings {
+            contact_threshold_mn: Some(0.0),
+            lever_mm: 10.0,
+            admissible_radius_mm: 1.2,
+            alarm_clear_margin_mm: 0.1,
+        }),
+    );
+    send(
+        &host,
+        &HostMessage::SetSettings(protocol::Settings {
+            contact_threshold_mn: Some(f32::NAN),
+            lever_mm: 10.0,
+            admissible_radius_mm: 1.2,
+            alarm_clear_margin_mm: 0.1,
+        }),
+    );
     send(&host, &HostMessage::Ping { nonce: 42 });
     rig.time().advance_us(1_000);
     rig.run(20_000, STEP_US, &mut port);
@@ -312,16 +424,30 @@ fn calibration_upload_and_settings() {
         .iter()
         .filter(|m| !matches!(m, DeviceMessage::Estimate(_) | DeviceMessage::Fault { .. }))
         .collect();
-    assert!(matches!(replies[0], DeviceMessage::Log { text, t_us, .. } if text.contains("00c0ffee loaded") && *t_us > 0), "{replies:?}");
-    assert!(matches!(replies[1], DeviceMessage::CalibrationAck { id: 0xC0FFEE }), "{replies:?}");
+    assert!(
+        matches!(replies[0], DeviceMessage::Log { text, t_us, .. } if text.contains("00c0ffee loaded") && *t_us > 0),
+        "{replies:?}"
+    );
+    assert!(
+        matches!(replies[1], DeviceMessage::CalibrationAck { id: 0xC0FFEE }),
+        "{replies:?}"
+    );
     match replies[2] {
-        DeviceMessage::CalibrationRefused { reason: protocol::RefuseReason::InvalidCalibration(why) } => {
+        DeviceMessage::CalibrationRefused {
+            reason: protocol::RefuseReason::InvalidCalibration(why),
+        } => {
             assert!(why.contains("actuator 2"), "{why}");
         }
         other => panic!("{other:?}"),
     }
     assert!(matches!(replies[3], DeviceMessage::SettingsAck));
-    assert!(matches!(replies[4], DeviceMessage::Log { text, .. } if text.contains("settings refused")));
+    assert!(
+        matches!(replies[4], DeviceMessage::Log { text, .. } if text.contains("settings refused"))
+    );
     assert!(matches!(replies[5], DeviceMessage::Pong { nonce: 42 }));
-    assert_eq!(rig.device().calibration().unwrap().id, 0xC0FFEE, "the bad one did not replace it");
+    assert_eq!(
+        rig.device().calibration().unwrap().id,
+        0xC0FFEE,
+        "the bad one did not replace it"
+    );
 }

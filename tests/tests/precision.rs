@@ -8,10 +8,20 @@ use system_tests::{TRIALS, sample};
 fn quantities<T: Real>(e: &Estimate<T>) -> [f64; 15] {
     let f = |i: usize| e.forces_mn[i].to_f64();
     [
-        f(0), f(1), f(2), f(3), f(4), f(5),
-        e.wrench.fx_mn.to_f64(), e.wrench.fy_mn.to_f64(), e.wrench.tx_nmm.to_f64(), e.wrench.ty_nmm.to_f64(),
-        e.deflection.dx_mm.to_f64(), e.deflection.dy_mm.to_f64(),
-        e.deflection.thx_rad.to_f64().to_degrees(), e.deflection.thy_rad.to_f64().to_degrees(),
+        f(0),
+        f(1),
+        f(2),
+        f(3),
+        f(4),
+        f(5),
+        e.wrench.fx_mn.to_f64(),
+        e.wrench.fy_mn.to_f64(),
+        e.wrench.tx_nmm.to_f64(),
+        e.wrench.ty_nmm.to_f64(),
+        e.deflection.dx_mm.to_f64(),
+        e.deflection.dy_mm.to_f64(),
+        e.deflection.thx_rad.to_f64().to_degrees(),
+        e.deflection.thy_rad.to_f64().to_degrees(),
         e.tip_mm.to_f64(),
     ]
 }
@@ -29,15 +39,20 @@ const TOLERANCE: [f64; 15] = [
 
 #[test]
 fn single_precision_matches_the_double_reference() {
-    let cal = calfile::parse(&std::fs::read_to_string(sample("calibration.toml")).unwrap()).unwrap();
+    let cal =
+        calfile::parse(&std::fs::read_to_string(sample("calibration.toml")).unwrap()).unwrap();
     let e64 = cal.clone();
     let e32 = Estimator::<f32>::new(cal.calibration().cast()).unwrap();
     let mut worst = [0.0f64; 15];
     let (mut rows, mut contact_flips, mut alarm_flips) = (0, 0, 0);
     for trial in TRIALS {
         let t = Table::read(&sample(&format!("{trial}.csv.gz"))).unwrap();
-        let v: Vec<usize> = (1..=6).map(|i| t.header.require(&format!("v{i}_ul")).unwrap()).collect();
-        let p: Vec<usize> = (1..=6).map(|i| t.header.require(&format!("p{i}_kpa")).unwrap()).collect();
+        let v: Vec<usize> = (1..=6)
+            .map(|i| t.header.require(&format!("v{i}_ul")).unwrap())
+            .collect();
+        let p: Vec<usize> = (1..=6)
+            .map(|i| t.header.require(&format!("p{i}_kpa")).unwrap())
+            .collect();
         for r in 0..t.rows.len() {
             let mut r64 = Reading::<f64>::default();
             let mut r32 = Reading::<f32>::default();
@@ -50,7 +65,10 @@ fn single_precision_matches_the_double_reference() {
                 r64.volumes_ul[i] = f64::from(r32.volumes_ul[i]);
                 r64.pressures_kpa[i] = f64::from(r32.pressures_kpa[i]);
             }
-            let (a, b) = (e64.step(&Settings::default(), &r64), e32.step(&Settings::default(), &r32));
+            let (a, b) = (
+                e64.step(&Settings::default(), &r64),
+                e32.step(&Settings::default(), &r32),
+            );
             assert_eq!(a.status.bits(), b.status.bits(), "{trial} row {r}");
             contact_flips += (a.contact ^ b.contact).count_ones();
             alarm_flips += u32::from(a.alarm != b.alarm);
@@ -68,5 +86,8 @@ fn single_precision_matches_the_double_reference() {
         assert!(w <= tol, "{name}: {w} > {tol}");
     }
     // A flip can only happen within rounding of the threshold: allow a handful.
-    assert!(contact_flips <= 5 && alarm_flips <= 5, "{contact_flips} {alarm_flips}");
+    assert!(
+        contact_flips <= 5 && alarm_flips <= 5,
+        "{contact_flips} {alarm_flips}"
+    );
 }

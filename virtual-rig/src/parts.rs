@@ -75,8 +75,16 @@ impl MemoryPort {
         let a = Rc::new(RefCell::new(VecDeque::new()));
         let b = Rc::new(RefCell::new(VecDeque::new()));
         (
-            Self { rx: a.clone(), tx: b.clone(), capacity },
-            Self { rx: b, tx: a, capacity },
+            Self {
+                rx: a.clone(),
+                tx: b.clone(),
+                capacity,
+            },
+            Self {
+                rx: b,
+                tx: a,
+                capacity,
+            },
         )
     }
 

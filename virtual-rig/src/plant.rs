@@ -87,15 +87,28 @@ impl Plant {
         let mut rng = StdRng::seed_from_u64(script.seed);
         let base = [0.13, 0.29, 0.47];
         let motion = core::array::from_fn(|axis| {
-            core::array::from_fn(|k| (base[k] * (1.0 + 0.1 * axis as f64), rng.random_range(0.0..TAU)))
+            core::array::from_fn(|k| {
+                (
+                    base[k] * (1.0 + 0.1 * axis as f64),
+                    rng.random_range(0.0..TAU),
+                )
+            })
         });
         let mut deployed_ul = [0.0; MAX_ACTUATORS];
         for (v, a) in deployed_ul.iter_mut().zip(&truth.calibration().actuators) {
             let [lo, hi] = a.volume_range_ul;
             *v = lo + script.deployed_fraction * (hi - lo);
         }
-        let noise = Normal::new(0.0, script.noise_kpa.max(0.0)).unwrap_or(Normal::new(0.0, 0.0).expect("σ = 0 is valid"));
-        Self { truth, script, motion, deployed_ul, noise, rng }
+        let noise = Normal::new(0.0, script.noise_kpa.max(0.0))
+            .unwrap_or(Normal::new(0.0, 0.0).expect("σ = 0 is valid"));
+        Self {
+            truth,
+            script,
+            motion,
+            deployed_ul,
+            noise,
+            rng,
+        }
     }
 
     /// Number of actuators.
@@ -152,7 +165,11 @@ impl Plant {
             let v = s * self.deployed_ul[i];
             volumes_ul[i] = v;
             let push = a.stiffness_n_per_mm.eval(v) * 1e3 * q.get(i).copied().unwrap_or(0.0);
-            forces_mn[i] = if preload > 0.0 { (preload + push).max(0.0) } else { 0.0 };
+            forces_mn[i] = if preload > 0.0 {
+                (preload + push).max(0.0)
+            } else {
+                0.0
+            };
         }
         let w = geometry.wrench(&forces_mn[..self.len()]);
         TruthSample {

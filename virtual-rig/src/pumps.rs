@@ -47,7 +47,15 @@ impl SimTmcm {
         syringes: Vec<SyringeGeometry>,
         faults: Rc<Cell<PumpFaults>>,
     ) -> Self {
-        Self { time, plant, syringes, request: Vec::new(), reply: VecDeque::new(), reply_at_us: 0, faults }
+        Self {
+            time,
+            plant,
+            syringes,
+            request: Vec::new(),
+            reply: VecDeque::new(),
+            reply_at_us: 0,
+            faults,
+        }
     }
 
     fn answer(&mut self, bytes: &[u8; tmcl::FRAME_LEN]) {
@@ -60,9 +68,19 @@ impl SimTmcm {
             Ok(r) if faults.refuse => (status::INVALID_VALUE, 0, r.command),
             Ok(r) if r.command == command::GAP && r.type_ == tmcl::axis::ACTUAL_POSITION => {
                 let t_s = self.time.now_us() as f64 * 1e-6;
-                let volume = self.plant.borrow().truth(t_s).volumes_ul.get(usize::from(r.motor)).copied();
+                let volume = self
+                    .plant
+                    .borrow()
+                    .truth(t_s)
+                    .volumes_ul
+                    .get(usize::from(r.motor))
+                    .copied();
                 match (volume, self.syringes.get(usize::from(r.motor))) {
-                    (Some(v), Some(s)) => (status::OK, (v / f64::from(s.ul_per_microstep)).round() as i32, r.command),
+                    (Some(v), Some(s)) => (
+                        status::OK,
+                        (v / f64::from(s.ul_per_microstep)).round() as i32,
+                        r.command,
+                    ),
                     _ => (status::INVALID_VALUE, 0, r.command),
                 }
             }

@@ -72,14 +72,26 @@ impl<const N: usize> Rig<N> {
         script: Script,
         config: impl FnOnce(&mut DeviceConfig<N>),
     ) -> Result<Self, String> {
-        let values = [script.rest_s, script.inflate_s, script.deployed_fraction, script.preload_mn,
-            script.translation_mm, script.rotation_deg, script.noise_kpa, script.offset_kpa];
-        if !values.iter().all(|x| x.is_finite()) || script.noise_kpa < 0.0 || script.inflate_s < 0.0 {
+        let values = [
+            script.rest_s,
+            script.inflate_s,
+            script.deployed_fraction,
+            script.preload_mn,
+            script.translation_mm,
+            script.rotation_deg,
+            script.noise_kpa,
+            script.offset_kpa,
+        ];
+        if !values.iter().all(|x| x.is_finite()) || script.noise_kpa < 0.0 || script.inflate_s < 0.0
+        {
             return Err("the script's numbers must be finite, noise and inflation time ≥ 0".into());
         }
         let truth = Estimator::new(truth).map_err(|e| format!("the rig's robot: {e}"))?;
         if truth.len() != N {
-            return Err(format!("the robot has {} actuators, the rig {N}", truth.len()));
+            return Err(format!(
+                "the robot has {} actuators, the rig {N}",
+                truth.len()
+            ));
         }
         let blob = postcard::to_stdvec(&calibration.cast::<f32>()).map_err(|e| e.to_string())?;
         let time = SimTime::default();
@@ -91,24 +103,48 @@ impl<const N: usize> Rig<N> {
         let bus = SimBus::new(time.clone(), plant.clone(), injector.sensors.clone());
         // The device borrows the mux's channels for as long as it runs: the
         // rig lives for the process (or the test), so the mux may too.
-        let mux: &'static Xca9548a<SimBus> = Box::leak(Box::new(Xca9548a::new(bus, SlaveAddr::default())));
+        let mux: &'static Xca9548a<SimBus> =
+            Box::leak(Box::new(Xca9548a::new(bus, SlaveAddr::default())));
         let p = mux.split();
-        let mut channels = [p.i2c0, p.i2c1, p.i2c2, p.i2c3, p.i2c4, p.i2c5, p.i2c6, p.i2c7].into_iter();
+        let mut channels = [
+            p.i2c0, p.i2c1, p.i2c2, p.i2c3, p.i2c4, p.i2c5, p.i2c6, p.i2c7,
+        ]
+        .into_iter();
         let sensors: [Mprls<Sensor>; N] = core::array::from_fn(|_| {
-            Mprls::new(channels.next().expect("N ≤ 8 channels, checked by PositionPoller"), mprls::DEFAULT_ADDRESS)
+            Mprls::new(
+                channels
+                    .next()
+                    .expect("N ≤ 8 channels, checked by PositionPoller"),
+                mprls::DEFAULT_ADDRESS,
+            )
         });
         let syringes = [syringe(); N];
-        let tmcm = SimTmcm::new(time.clone(), plant.clone(), syringes.to_vec(), injector.pumps.clone());
+        let tmcm = SimTmcm::new(
+            time.clone(),
+            plant.clone(),
+            syringes.to_vec(),
+            injector.pumps.clone(),
+        );
         let mut device_config = DeviceConfig::new(syringes);
         config(&mut device_config);
         let (alarm_pin, led) = (SimPin::default(), SimPin::default());
-        let output = AlarmOutput::new(alarm_pin.clone(), led.clone(), device_config.alarm.active_high);
+        let output = AlarmOutput::new(alarm_pin.clone(), led.clone(), true);
         let device = Device::new(sensors, tmcm, output, device_config, &blob);
-        Ok(Self { device, time, plant, injector, alarm_pin, led })
+        Ok(Self {
+            device,
+            time,
+            plant,
+            injector,
+            alarm_pin,
+            led,
+        })
     }
 
     /// One pass of the device loop at the current time.
-    pub fn poll<P: Read + ReadReady + Write + WriteReady>(&mut self, host: &mut P) -> Option<Cycle> {
+    pub fn poll<P: Read + ReadReady + Write + WriteReady>(
+        &mut self,
+        host: &mut P,
+    ) -> Option<Cycle> {
         self.device.poll(&self.time, host)
     }
 

@@ -21,9 +21,11 @@ const CLOCK_NS: u64 = 2_500;
 fn bus_time_us(ops: &[Operation<'_>]) -> u64 {
     let bytes: usize = ops
         .iter()
-        .map(|op| 1 + match op {
-            Operation::Write(b) => b.len(),
-            Operation::Read(b) => b.len(),
+        .map(|op| {
+            1 + match op {
+                Operation::Write(b) => b.len(),
+                Operation::Read(b) => b.len(),
+            }
         })
         .sum();
     ((bytes as u64 * 9 + 2) * CLOCK_NS).div_ceil(1_000)
@@ -83,10 +85,26 @@ fn kpa_to_counts(kpa: f64) -> u32 {
 
 impl SimBus {
     /// A bus with one sensor per entry of `faults`, on channels 0.., reading `plant`.
-    pub fn new(time: SimTime, plant: Rc<RefCell<Plant>>, faults: Rc<RefCell<Vec<SensorFaults>>>) -> Self {
+    pub fn new(
+        time: SimTime,
+        plant: Rc<RefCell<Plant>>,
+        faults: Rc<RefCell<Vec<SensorFaults>>>,
+    ) -> Self {
         let n = faults.borrow().len();
-        let sensors = (0..n).map(|_| SimSensor { converting_until: None, counts: 0 }).collect();
-        Self { time, plant, sensors, faults, mask: 0, transactions: 0 }
+        let sensors = (0..n)
+            .map(|_| SimSensor {
+                converting_until: None,
+                counts: 0,
+            })
+            .collect();
+        Self {
+            time,
+            plant,
+            sensors,
+            faults,
+            mask: 0,
+            transactions: 0,
+        }
     }
 
     fn sensor_transaction(&mut self, ops: &mut [Operation<'_>]) -> Result<(), BusError> {
@@ -98,7 +116,10 @@ impl SimBus {
         };
         let now = self.time.now_us();
         let t_s = now as f64 * 1e-6;
-        let (Some(sensor), Some(faults)) = (self.sensors.get_mut(channel), self.faults.borrow().get(channel).copied()) else {
+        let (Some(sensor), Some(faults)) = (
+            self.sensors.get_mut(channel),
+            self.faults.borrow().get(channel).copied(),
+        ) else {
             return Err(NACK);
         };
         if faults.absent {
@@ -110,7 +131,11 @@ impl SimBus {
             match op {
                 Operation::Write(bytes) => {
                     if bytes == &mprls::START_CONVERSION {
-                        sensor.converting_until = Some(if faults.stuck_busy { u64::MAX } else { now + CONVERSION_US });
+                        sensor.converting_until = Some(if faults.stuck_busy {
+                            u64::MAX
+                        } else {
+                            now + CONVERSION_US
+                        });
                     }
                 }
                 Operation::Read(buf) => {
@@ -119,8 +144,13 @@ impl SimBus {
                         let kpa = self.plant.borrow_mut().pressure_kpa(channel, t_s);
                         sensor.counts = kpa_to_counts(kpa);
                     }
-                    let powered = if faults.unpowered { 0 } else { mprls::Status::POWERED };
-                    let status = powered | if busy { mprls::Status::BUSY } else { 0 } | faults.error_bits;
+                    let powered = if faults.unpowered {
+                        0
+                    } else {
+                        mprls::Status::POWERED
+                    };
+                    let status =
+                        powered | if busy { mprls::Status::BUSY } else { 0 } | faults.error_bits;
                     let [_, c2, c1, c0] = sensor.counts.to_be_bytes();
                     for (slot, byte) in buf.iter_mut().zip([status, c2, c1, c0]) {
                         *slot = byte;

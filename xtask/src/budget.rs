@@ -91,6 +91,10 @@ mod tests {
     #[test]
     fn only_over_fails() {
         assert!(!any_over(&[budget(Some(1)), budget(None)]));
-        assert!(any_over(&[budget(Some(1)), budget(Some(4000)), budget(None)]));
+        assert!(any_over(&[
+            budget(Some(1)),
+            budget(Some(4000)),
+            budget(None)
+        ]));
     }
 }

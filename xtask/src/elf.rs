@@ -42,8 +42,12 @@ pub struct Sizes {
 pub fn sizes(data: &[u8], flash: Range<u64>) -> Result<Sizes> {
     let header = FileHeader32::<Endianness>::parse(data).context("not a 32-bit ELF file")?;
     let endian = header.endian().context("not a 32-bit ELF file")?;
-    let segments = header.program_headers(endian, data).context("bad program headers")?;
-    let sections = header.sections(endian, data).context("bad section headers")?;
+    let segments = header
+        .program_headers(endian, data)
+        .context("bad program headers")?;
+    let sections = header
+        .sections(endian, data)
+        .context("bad section headers")?;
     let mut sizes = Sizes::default();
     for section in sections.iter() {
         let name = sections
@@ -65,7 +69,8 @@ pub fn sizes(data: &[u8], flash: Range<u64>) -> Result<Sizes> {
         let load = segments.iter().find_map(|s| {
             let start = u64::from(s.p_offset(endian));
             let end = start + u64::from(s.p_filesz(endian));
-            let inside = s.p_type(endian) == elf::PT_LOAD && start <= offset && offset + size <= end;
+            let inside =
+                s.p_type(endian) == elf::PT_LOAD && start <= offset && offset + size <= end;
             inside.then(|| u64::from(s.p_paddr(endian)) + (offset - start))
         });
         if load.is_some_and(|address| flash.contains(&address)) {
@@ -97,7 +102,9 @@ pub const FP_ARCH_FPV5_D16: u64 = 8;
 pub fn cpu(data: &[u8]) -> Result<Cpu> {
     let header = FileHeader32::<Endianness>::parse(data).context("not a 32-bit ELF file")?;
     let endian = header.endian().context("not a 32-bit ELF file")?;
-    let sections = header.sections(endian, data).context("bad section headers")?;
+    let sections = header
+        .sections(endian, data)
+        .context("bad section headers")?;
     let Some(section) = sections
         .iter()
         .find(|s| s.sh_type(endian) == elf::SHT_ARM_ATTRIBUTES)
@@ -122,7 +129,10 @@ pub fn cpu(data: &[u8]) -> Result<Cpu> {
             while let Some(tag) = reader.read_tag()? {
                 // The aeabi rule: these tags, and odd tags above 32, are
                 // strings; Tag_compatibility is a number then a string.
-                let string = |tag| matches!(tag, TAG_CPU_RAW_NAME | TAG_CPU_NAME | TAG_CONFORMANCE) || (tag > 32 && tag % 2 == 1);
+                let string = |tag| {
+                    matches!(tag, TAG_CPU_RAW_NAME | TAG_CPU_NAME | TAG_CONFORMANCE)
+                        || (tag > 32 && tag % 2 == 1)
+                };
                 if tag == TAG_COMPATIBILITY {
                     reader.read_integer()?;
                     reader.read_string()?;
@@ -289,12 +299,42 @@ mod tests {
     }
 
     fn teensy_like() -> Vec<Part> {
-        let part = |name, kind, vma, lma, size| Part { name, kind, vma, lma, size };
+        let part = |name, kind, vma, lma, size| Part {
+            name,
+            kind,
+            vma,
+            lma,
+            size,
+        };
         vec![
-            part(b".boot", elf::SHT_PROGBITS, 0x6000_0000, 0x6000_0000, 0x2000),
-            part(b".vector_table", elf::SHT_PROGBITS, 0x2000_0000, 0x6000_2000, 0x400),
-            part(b".text", elf::SHT_PROGBITS, 0x0000_0000, 0x6000_2400, 0x7A10),
-            part(b".rodata", elf::SHT_PROGBITS, 0x2020_0000, 0x6000_9E10, 0x1234),
+            part(
+                b".boot",
+                elf::SHT_PROGBITS,
+                0x6000_0000,
+                0x6000_0000,
+                0x2000,
+            ),
+            part(
+                b".vector_table",
+                elf::SHT_PROGBITS,
+                0x2000_0000,
+                0x6000_2000,
+                0x400,
+            ),
+            part(
+                b".text",
+                elf::SHT_PROGBITS,
+                0x0000_0000,
+                0x6000_2400,
+                0x7A10,
+            ),
+            part(
+                b".rodata",
+                elf::SHT_PROGBITS,
+                0x2020_0000,
+                0x6000_9E10,
+                0x1234,
+            ),
             part(b".data", elf::SHT_PROGBITS, 0x2000_0400, 0x6000_B044, 0x48),
             part(b".bss", elf::SHT_NOBITS, 0x2000_0448, 0x2000_0448, 0x2F0),
             part(b".uninit", elf::SHT_NOBITS, 0x2020_1234, 0x2020_1234, 0x1C),

@@ -37,8 +37,16 @@ pub fn measure(ws: &Workspace) -> Result<Firmware> {
         return Ok(Firmware::Missing(why));
     }
     ws.cargo(&[
-        "build", "-p", PACKAGE, "--release", "--target", DEVICE_TARGET, "--features", FEATURE,
-        "--bin", BINARY,
+        "build",
+        "-p",
+        PACKAGE,
+        "--release",
+        "--target",
+        DEVICE_TARGET,
+        "--features",
+        FEATURE,
+        "--bin",
+        BINARY,
     ])?;
     let path = ws.device_binary(BINARY);
     let data = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -48,7 +56,10 @@ pub fn measure(ws: &Workspace) -> Result<Firmware> {
         .with_context(at)?;
     let sizes = elf::sizes(&data, elf::TEENSY_FLASH).with_context(at)?;
     if sizes.flash == 0 {
-        bail!("{}: nothing is stored in the Teensy's flash at 0x6000_0000: not a Teensy image", at());
+        bail!(
+            "{}: nothing is stored in the Teensy's flash at 0x6000_0000: not a Teensy image",
+            at()
+        );
     }
     Ok(Firmware::Measured { path, sizes })
 }

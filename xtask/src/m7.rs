@@ -6,8 +6,7 @@ use std::{collections::BTreeMap, path::PathBuf, time::Duration};
 use anyhow::{Context, Result, bail};
 
 use crate::{
-    elf,
-    emulator,
+    elf, emulator,
     workspace::{DEVICE_TARGET, Workspace},
 };
 
@@ -124,16 +123,28 @@ impl Report {
         for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
             let words: Vec<&str> = line.split_whitespace().collect();
             let number = |i: usize| -> Result<u64> {
-                let w = words.get(i).with_context(|| format!("short line from m7: {line}"))?;
-                w.parse().with_context(|| format!("not a count in m7's line: {line}"))
+                let w = words
+                    .get(i)
+                    .with_context(|| format!("short line from m7: {line}"))?;
+                w.parse()
+                    .with_context(|| format!("not a count in m7's line: {line}"))
             };
             let real = |i: usize| -> Result<f64> {
-                let w = words.get(i).with_context(|| format!("short line from m7: {line}"))?;
-                w.parse().with_context(|| format!("not a number in m7's line: {line}"))
+                let w = words
+                    .get(i)
+                    .with_context(|| format!("short line from m7: {line}"))?;
+                w.parse()
+                    .with_context(|| format!("not a number in m7's line: {line}"))
             };
             let rest = |i: usize| words.get(i..).map(|w| w.join(" ")).unwrap_or_default();
             match words.as_slice() {
-                ["vectors", kind @ ("validation" | "frames"), _, "mismatches", _] => {
+                [
+                    "vectors",
+                    kind @ ("validation" | "frames"),
+                    _,
+                    "mismatches",
+                    _,
+                ] => {
                     let checked = Checked {
                         count: number(2)?,
                         mismatches: number(4)?,
@@ -226,7 +237,13 @@ done 0
     fn reads_a_passing_report() {
         let r = Report::parse(GOOD).unwrap();
         assert!(r.passed());
-        assert_eq!(r.validation, Checked { count: 14, mismatches: 0 });
+        assert_eq!(
+            r.validation,
+            Checked {
+                count: 14,
+                mismatches: 0
+            }
+        );
         assert_eq!(r.frames.count, 385);
         assert_eq!(r.quantities.len(), 3);
         assert_eq!(r.quantities[0].name, "forces_mn");

@@ -42,8 +42,12 @@ enum Task {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = workspace::Workspace::locate().and_then(|ws| match cli.task {
-        Task::Qemu { check_regression: false } => proof::run(&ws),
-        Task::Qemu { check_regression: true } => proof::check_regression(&ws),
+        Task::Qemu {
+            check_regression: false,
+        } => proof::run(&ws),
+        Task::Qemu {
+            check_regression: true,
+        } => proof::check_regression(&ws),
         Task::Bench => bench::run(&ws),
     });
     match result {

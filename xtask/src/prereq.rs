@@ -17,7 +17,9 @@ pub fn qemu() -> Result<()> {
         .output()
         .is_ok_and(|o| o.status.success());
     if !runs {
-        bail!("{QEMU} not found: install Debian's package qemu-system-arm (apt-get install qemu-system-arm)");
+        bail!(
+            "{QEMU} not found: install Debian's package qemu-system-arm (apt-get install qemu-system-arm)"
+        );
     }
     Ok(())
 }
@@ -35,9 +37,14 @@ pub fn device_target(ws: &Workspace) -> Result<()> {
     let Some(sysroot) = sysroot else {
         bail!("rustc not found");
     };
-    let lib = Path::new(&sysroot).join("lib/rustlib").join(DEVICE_TARGET).join("lib");
+    let lib = Path::new(&sysroot)
+        .join("lib/rustlib")
+        .join(DEVICE_TARGET)
+        .join("lib");
     if !lib.is_dir() {
-        bail!("the Rust target {DEVICE_TARGET} is not installed: rustup target add {DEVICE_TARGET}");
+        bail!(
+            "the Rust target {DEVICE_TARGET} is not installed: rustup target add {DEVICE_TARGET}"
+        );
     }
     Ok(())
 }

@@ -31,7 +31,9 @@ pub fn run(ws: &Workspace) -> Result<bool> {
     }
     match &firmware {
         Firmware::Missing(why) => {
-            println!("firmware: not measured ({why}); flash and static RAM are missing until it exists")
+            println!(
+                "firmware: not measured ({why}); flash and static RAM are missing until it exists"
+            )
         }
         Firmware::Measured { path, sizes } => {
             println!(
@@ -73,6 +75,11 @@ pub fn check_regression(ws: &Workspace) -> Result<bool> {
     let caught = regressed.verdict() == budget::Verdict::Over && regressed.measured > core.measured;
     if caught {
         println!("ok: the step budget caught the regression");
+        if core.verdict() == budget::Verdict::Over {
+            println!(
+                "note: the core itself is over its step budget, so its own verdict cannot tell the two apart yet"
+            );
+        }
     } else {
         println!("FAILED: the step budget did not catch the regression");
     }
@@ -82,7 +89,11 @@ pub fn check_regression(ws: &Workspace) -> Result<bool> {
 fn step_budget(report: &Report) -> Result<Budget> {
     Ok(Budget {
         name: "step",
-        measured: Some(report.count("step_worst")?.max(report.count("step_typical")?)),
+        measured: Some(
+            report
+                .count("step_worst")?
+                .max(report.count("step_typical")?),
+        ),
         limit: budget::STEP_INSNS,
     })
 }
@@ -135,11 +146,19 @@ fn print_report(r: &Report) {
         if q.name.contains('/') {
             // Discrete outcomes: the figures are counts of differing vectors.
             let (h, f) = (q.host_max, q.reference_max);
-            println!("{:<22} {:>7}  {h:>12} {:>5}  {f:>12} {:>9}{flag}", q.name, q.count, 0, 0);
+            println!(
+                "{:<22} {:>7}  {h:>12} {:>5}  {f:>12} {:>9}{flag}",
+                q.name, q.count, 0, 0
+            );
         } else {
             println!(
                 "{:<22} {:>7}  {:>12.3e} {:>5}  {:>12.3e} {:>9.2e}{flag}",
-                q.name, q.count, q.host_max, q.host_tolerance, q.reference_max, q.reference_tolerance
+                q.name,
+                q.count,
+                q.host_max,
+                q.host_tolerance,
+                q.reference_max,
+                q.reference_tolerance
             );
         }
     }
@@ -147,7 +166,13 @@ fn print_report(r: &Report) {
     if let Some((got, want)) = r.method_check {
         println!("instructions: method check {got} (exactly {want} expected)");
     }
-    println!("instructions: step {} typical ({}), {} worst ({})", count("step_typical"), r.typical, count("step_worst"), r.worst);
+    println!(
+        "instructions: step {} typical ({}), {} worst ({})",
+        count("step_typical"),
+        r.typical,
+        count("step_worst"),
+        r.worst
+    );
     println!(
         "instructions: validate {}, upload (decode + Estimator::new) {}, encode one frame {}",
         count("validate"),

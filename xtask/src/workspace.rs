@@ -40,7 +40,8 @@ impl Workspace {
             .context("cannot run cargo")?;
         if !output.status.success() {
             let stderr = String::from_utf8_lossy(&output.stderr);
-            bail!("cargo metadata failed: {}", stderr.trim());
+            let first = stderr.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
+            bail!("cargo metadata failed: {}", first.trim());
         }
         let metadata: Value =
             serde_json::from_slice(&output.stdout).context("cargo metadata: not JSON")?;
@@ -78,7 +79,12 @@ impl Workspace {
 
     /// Whether `package` declares `feature` and a binary `bin`; `Err`
     /// says which is missing.
-    pub fn has_feature_and_bin(&self, package: &str, feature: &str, bin: &str) -> Result<(), String> {
+    pub fn has_feature_and_bin(
+        &self,
+        package: &str,
+        feature: &str,
+        bin: &str,
+    ) -> Result<(), String> {
         let Some(p) = self.packages.iter().find(|p| p["name"] == package) else {
             return Err(format!("no package `{package}`"));
         };
@@ -86,9 +92,15 @@ impl Workspace {
             return Err(format!("package `{package}` has no feature `{feature}`"));
         }
         let is_bin = |t: &&Value| {
-            t["name"] == bin && t["kind"].as_array().is_some_and(|k| k.iter().any(|k| k == "bin"))
+            t["name"] == bin
+                && t["kind"]
+                    .as_array()
+                    .is_some_and(|k| k.iter().any(|k| k == "bin"))
         };
-        if !p["targets"].as_array().is_some_and(|t| t.iter().any(|t| is_bin(&t))) {
+        if !p["targets"]
+            .as_array()
+            .is_some_and(|t| t.iter().any(|t| is_bin(&t)))
+        {
             return Err(format!("package `{package}` has no binary `{bin}`"));
         }
         Ok(())
@@ -96,6 +108,9 @@ impl Workspace {
 
     /// Where a release build for the device puts binary `name`.
     pub fn device_binary(&self, name: &str) -> PathBuf {
-        self.target_dir.join(DEVICE_TARGET).join("release").join(name)
+        self.target_dir
+            .join(DEVICE_TARGET)
+            .join("release")
+            .join(name)
     }
 }

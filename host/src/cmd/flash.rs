@@ -11,7 +11,10 @@ use std::{
     time::{Duration, Instant},
 };
 
-use crate::error::{Error, Result};
+use crate::{
+    error::{Error, Result},
+    monitor::display::tell,
+};
 
 /// The firmware build: release, for the Teensy's Cortex-M7, with the board glue.
 const BUILD_ARGS: [&str; 10] = [
@@ -47,21 +50,21 @@ pub fn run(hex: Option<&Path>, wait: Duration) -> Result<()> {
         }
         None => build()?,
     };
-    eprintln!(
+    tell(&format!(
         "flash: loading {} (press the button on the Teensy if it does not start; waiting up to {} s)",
         hex.display(),
         wait.as_secs_f64()
-    );
+    ));
     let hex_arg = hex.display().to_string();
     let args = ["--mcu=TEENSY40", "-w", "-v", hex_arg.as_str()];
     let (status, output) =
         run_tool(LOADER, &args, None, Some(wait)).map_err(missing(LOADER, LOADER_PACKAGE))?;
     match status {
         Some(s) if s.success() => {
-            eprintln!(
+            tell(&format!(
                 "flash: {} is on the Teensy, which is rebooting",
                 hex.display()
-            );
+            ));
             Ok(())
         }
         Some(s) => Err(loader_failure(s, &output)),
@@ -103,10 +106,10 @@ fn build() -> Result<PathBuf> {
             workspace.join("firmware").display()
         )));
     }
-    eprintln!(
+    tell(&format!(
         "flash: building the firmware (cargo {})",
         BUILD_ARGS.join(" ")
-    );
+    ));
     let mut args: Vec<&str> = BUILD_ARGS.to_vec();
     args.push("--message-format=json-render-diagnostics");
     let (status, output) = run_tool("cargo", &args, Some(workspace), None)
@@ -202,7 +205,7 @@ fn echo(
     std::thread::spawn(move || {
         for line in BufReader::new(stream).lines().map_while(|l| l.ok()) {
             if !line.starts_with('{') {
-                eprintln!("  {line}");
+                tell(&format!("  {line}"));
             }
             if lines.send(line).is_err() {
                 break;

@@ -1,9 +1,11 @@
 //! One module per subcommand.
 
 pub mod calibrate;
+pub mod demo;
 pub mod estimate;
 pub mod evaluate;
 pub mod flash;
 pub mod monitor;
 pub mod plot;
+pub mod sim;
 pub mod upload;

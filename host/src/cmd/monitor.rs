@@ -4,7 +4,7 @@
 //! terminal, the files and the clock together.
 
 use std::{
-    io::{ErrorKind, IsTerminal, Read},
+    io::{ErrorKind, IsTerminal, Read, Write},
     path::PathBuf,
     sync::{
         OnceLock,
@@ -26,6 +26,7 @@ use crate::{
         Session,
         csv_log::CsvLog,
         dashboard::{self, View},
+        display::{printable, tell},
         headless,
         link::{self, Target},
         mcap_log::McapLog,
@@ -66,10 +67,11 @@ pub fn run(options: &Options) -> Result<()> {
     let started = Instant::now();
     let stop = stop_flag()?;
     stop.store(false, Ordering::SeqCst);
-    let mut recorder = Recorder::open(options)?;
     let target = Target::new(options.port.as_deref());
     let path = target.resolve()?;
     let port = link::open(&path, options.baud)?;
+    // Only now, so that a device not there leaves earlier recordings alone.
+    let mut recorder = Recorder::open(options)?;
     let mut monitor = Monitor {
         session: Session::new(),
         target,
@@ -80,19 +82,19 @@ pub fn run(options: &Options) -> Result<()> {
         last_attempt: started,
         started,
     };
-    let mut screen = Screen::new(options.headless, recorder.files());
+    let mut screen = Screen::new(options.headless, recorder.names.clone());
     monitor.connected(port, &mut screen);
     let deadline = options.duration.map(|d| started + d);
     let result = monitor.run(&mut recorder, &mut screen, stop, deadline);
     screen.restore();
     let finished = recorder.finish();
-    eprintln!(
+    tell(&format!(
         "monitor: {}",
         monitor
             .session
             .state
             .summary(started.elapsed().as_secs_f64())
-    );
+    ));
     result.and(finished)
 }
 
@@ -113,6 +115,7 @@ fn stop_flag() -> Result<&'static AtomicBool> {
 struct Recorder {
     csv: Option<CsvLog>,
     mcap: Option<McapLog>,
+    /// The files' names, for the dashboard.
     names: Vec<String>,
 }
 
@@ -126,10 +129,6 @@ impl Recorder {
             .map(|p| p.display().to_string())
             .collect();
         Ok(Self { csv, mcap, names })
-    }
-
-    fn files(&self) -> Vec<String> {
-        self.names.clone()
     }
 
     fn record(&mut self, message: &DeviceMessage, received_ns: u64) -> Result<()> {
@@ -192,7 +191,9 @@ impl Screen {
                 }
                 Err(e) => {
                     ratatui::restore();
-                    eprintln!("monitor: no dashboard ({e}); printing status lines");
+                    tell(&format!(
+                        "monitor: no dashboard ({e}); printing status lines"
+                    ));
                 }
             }
         }
@@ -203,7 +204,7 @@ impl Screen {
     fn notice(&mut self, text: String) {
         match self {
             Self::Dashboard { notice, .. } => *notice = text,
-            Self::Headless { .. } => eprintln!("monitor: {text}"),
+            Self::Headless { .. } => tell(&format!("monitor: {text}")),
         }
     }
 
@@ -247,11 +248,13 @@ impl Screen {
                 std::thread::sleep(wait);
                 let due = next_line.get_or_insert(started + TICK_EVERY);
                 if now >= *due {
-                    *due += TICK_EVERY;
-                    println!(
-                        "{}",
-                        headless::status_line(&session.state, now, now.duration_since(started))
-                    );
+                    while *due <= now {
+                        *due += TICK_EVERY;
+                    }
+                    let line =
+                        headless::status_line(&session.state, now, now.duration_since(started));
+                    // A closed pipe (`| head`) must not stop the recording.
+                    let _ = writeln!(std::io::stdout(), "{line}");
                 }
                 false
             }
@@ -336,16 +339,16 @@ impl Monitor {
                     link::check_version(*protocol_version)?;
                     if self.hello_asked.take().is_some() {
                         screen.notice(format!(
-                            "{}: firmware {firmware_version}, calibration {calibration_id}, \
-                             {n_actuators} actuators",
-                            self.path
+                            "{}: firmware {}, calibration {calibration_id}, {n_actuators} actuators",
+                            self.path,
+                            printable(firmware_version)
                         ));
                     }
                 }
                 DeviceMessage::Log { level, text, .. } => {
                     if let Screen::Headless { .. } = screen {
                         let level = format!("{level:?}").to_lowercase();
-                        eprintln!("device {level}: {text}");
+                        tell(&format!("device {level}: {}", printable(text)));
                     }
                 }
                 _ => {}
@@ -354,14 +357,7 @@ impl Monitor {
         recorder.flush_csv()
     }
 
-    fn connected(&mut self, mut port: Box<dyn SerialPort>, screen: &mut Screen) {
-        let greeting = [HostMessage::Hello, HostMessage::StartStream];
-        if let Err(e) = link::send(&mut port, &greeting) {
-            self.port = Some(port);
-            self.disconnected(format!("cannot write: {e}"), screen);
-            return;
-        }
-        self.hello_asked = Some(Instant::now());
+    fn connected(&mut self, port: Box<dyn SerialPort>, screen: &mut Screen) {
         let state = &mut self.session.state;
         if state.connection.is_some() {
             state.reconnects += 1;
@@ -371,6 +367,19 @@ impl Monitor {
         }
         state.connection = Some(Connection::Connected(self.path.clone()));
         self.port = Some(port);
+        self.greet(screen);
+    }
+
+    /// Asks for the device's `Hello` and its stream. A port that will not
+    /// take the bytes just now is asked again with the next hello.
+    fn greet(&mut self, screen: &mut Screen) {
+        let Some(port) = self.port.as_mut() else {
+            return;
+        };
+        match link::send(port, &[HostMessage::Hello, HostMessage::StartStream]) {
+            Err(e) if !is_quiet(&e) => self.disconnected(format!("cannot write: {e}"), screen),
+            _ => self.hello_asked = Some(Instant::now()),
+        }
     }
 
     fn disconnected(&mut self, why: String, screen: &mut Screen) {
@@ -405,22 +414,16 @@ impl Monitor {
     /// Asks again for a `Hello` the device has not sent (lost, or sent
     /// before the port was open).
     fn ask_hello(&mut self, screen: &mut Screen) {
-        let Some(asked) = self.hello_asked else {
-            return;
-        };
-        if asked.elapsed() < HELLO_EVERY {
-            return;
-        }
-        if let Some(port) = self.port.as_mut() {
-            match link::send(port, &[HostMessage::Hello, HostMessage::StartStream]) {
-                Ok(()) => self.hello_asked = Some(Instant::now()),
-                Err(e) => self.disconnected(format!("cannot write: {e}"), screen),
-            }
+        if self
+            .hello_asked
+            .is_some_and(|asked| asked.elapsed() >= HELLO_EVERY)
+        {
+            self.greet(screen);
         }
     }
 }
 
-/// Read errors that only mean "nothing yet".
+/// Port errors that only mean "not now".
 fn is_quiet(e: &std::io::Error) -> bool {
     matches!(
         e.kind(),

@@ -6,7 +6,10 @@
 
 use std::path::Path;
 
-use estimator_core::{estimate::DEFAULT_LEVER_MM, tip_mm};
+use estimator_core::{
+    estimate::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_LEVER_MM},
+    tip_mm,
+};
 use nalgebra::Vector4;
 use plotters::{
     coord::Shift,
@@ -31,15 +34,21 @@ const ESTIMATE_COLOR: RGBColor = RGBColor(31, 119, 180);
 const REFERENCE_COLOR: RGBColor = RGBColor(255, 150, 50);
 const ALARM_COLOR: RGBColor = RGBColor(214, 39, 40);
 
+/// Larger magnitudes are off every scale: such a value is drawn as a gap
+/// (and such a time refused), so that every axis stays finite.
+const LIMIT: f64 = 1e300;
+
 /// A column of samples: `(t_s, value)`, `None` where the cell is empty.
 type Series = Vec<(f64, Option<f64>)>;
 
-/// One panel: what it shows and its two curves.
+/// One panel: what it shows, its two curves, and a limit to draw.
 struct Panel {
     label: String,
     unit: &'static str,
     estimate: Series,
     reference: Option<Series>,
+    /// The admissible radius, on the tip's panel.
+    limit: Option<f64>,
 }
 
 /// Plots `estimates` (and `reference`) into the PNG `output`; `size` is
@@ -54,10 +63,7 @@ pub fn run(
     let refr = reference.map(Table::read).transpose()?;
     let panels = panels(&est, refr.as_ref())?;
     let alarms = alarm_spans(&est)?;
-    let rows: u32 = groups(&panels)
-        .iter()
-        .map(|g| g.len().div_ceil(2) as u32)
-        .sum();
+    let rows = layout(&panels).0 as u32;
     let (width, height) = size.unwrap_or((WIDTH, TITLE_HEIGHT + rows * ROW_HEIGHT));
     let title = match reference {
         Some(r) => format!("{} against {}", file_name(estimates), file_name(r)),
@@ -109,7 +115,16 @@ fn series(table: &Table, column: &str) -> Result<Option<Series>> {
     };
     let t = table.header.require("t_s")?;
     (0..table.rows.len())
-        .map(|r| Ok((table.number(r, t)?, table.cell(r, field)?)))
+        .map(|r| {
+            let time = table.number(r, t)?;
+            if !(time.abs() <= LIMIT) {
+                let line = table.rows.get(r).map(|row| row.0);
+                let message = "t_s is not a usable time";
+                return Err(Error::input(&table.path, line, Some(t as u64 + 1), message));
+            }
+            let value = table.cell(r, field)?.filter(|v| v.abs() <= LIMIT);
+            Ok((time, value))
+        })
         .collect::<Result<_>>()
         .map(Some)
 }
@@ -161,11 +176,13 @@ fn panels(est: &Table, refr: Option<&Table>) -> Result<Vec<Panel>> {
         if refr.is_some() && reference.is_none() {
             continue;
         }
+        let limit = (column == "tip_mm").then_some(DEFAULT_ADMISSIBLE_RADIUS_MM);
         panels.push(Panel {
             label,
             unit,
             estimate,
             reference,
+            limit,
         });
     }
     if panels.is_empty() {
@@ -192,6 +209,17 @@ fn groups(panels: &[Panel]) -> Vec<&[Panel]> {
         _ => 0,
     };
     panels.chunk_by(|a, b| group(a) == group(b)).collect()
+}
+
+/// Rows and columns of panels: two columns, a group starting a new row;
+/// one column for a single panel.
+fn layout(panels: &[Panel]) -> (usize, usize) {
+    let columns = if panels.len() == 1 { 1 } else { 2 };
+    let rows = groups(panels)
+        .iter()
+        .map(|g| g.len().div_ceil(columns))
+        .sum();
+    (rows, columns)
 }
 
 /// The times the alarm was up: `[start, end)` of each run of alarmed rows.
@@ -234,13 +262,12 @@ fn draw(
     let (head, body) = root.split_vertically(title_height);
     legend(&head, title, with_reference, !alarms.is_empty())?;
 
-    let groups = groups(panels);
-    let rows: usize = groups.iter().map(|g| g.len().div_ceil(2)).sum();
-    let cells = body.split_evenly((rows.max(1), 2));
+    let (rows, columns) = layout(panels);
+    let cells = body.split_evenly((rows, columns));
     let mut cell = cells.iter();
-    for group in groups {
-        for pair in group.chunks(2) {
-            for slot in 0..2 {
+    for group in groups(panels) {
+        for pair in group.chunks(columns) {
+            for slot in 0..columns {
                 let Some(area) = cell.next() else { break };
                 if let Some(panel) = pair.get(slot) {
                     draw_panel(area, panel, alarms)?;
@@ -297,7 +324,12 @@ fn draw_panel(
         .estimate
         .iter()
         .chain(panel.reference.iter().flatten());
-    let (mut t0, mut t1, mut lo, mut hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    let (mut t0, mut t1, mut lo, mut hi) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(t, y) in all {
         t0 = t0.min(t);
         t1 = t1.max(t);
@@ -306,14 +338,13 @@ fn draw_panel(
             hi = hi.max(y);
         }
     }
-    if t0 >= t1 {
-        t1 = t0 + 1.0;
+    if let Some(limit) = panel.limit {
+        // Room above the limit line for its label.
+        (lo, hi) = (lo.min(0.0), hi.max(limit));
+        hi = hi.max(limit + 0.15 * (hi - lo));
     }
-    if lo > hi {
-        (lo, hi) = (-1.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.08).max(1e-3);
-    let (lo, hi) = (lo - pad, hi + pad);
+    let (t0, t1) = axis(t0, t1, 0.0, if t0 < t1 { 0.0 } else { 0.5 });
+    let (lo, hi) = axis(lo, hi, 0.08, 1e-3);
 
     let mut chart = ChartBuilder::on(area)
         .margin_left(10)
@@ -334,6 +365,7 @@ fn draw_panel(
         .bold_line_style(RGBColor(225, 225, 225))
         .x_labels(8)
         .y_labels(6)
+        .x_label_formatter(&|t| format_tick(*t))
         .y_label_formatter(&|y| format_tick(*y))
         .draw()?;
     chart.draw_series(alarms.iter().map(|&(a, b)| {
@@ -352,7 +384,33 @@ fn draw_panel(
     for run in segments(&panel.estimate) {
         chart.draw_series(LineSeries::new(run, ESTIMATE_COLOR.stroke_width(1)))?;
     }
+    if let Some(limit) = panel.limit {
+        let style = ALARM_COLOR.stroke_width(2);
+        chart.draw_series(DashedLineSeries::new(
+            [(t0, limit), (t1, limit)],
+            10,
+            6,
+            style,
+        ))?;
+        let label = format!("admissible {limit} mm");
+        let font = (FAMILY, 15).into_font().color(&ALARM_COLOR);
+        let at = (t0 + (t1 - t0) * 0.01, limit + 0.1 * (hi - lo));
+        chart.draw_series([Text::new(label, at, font)])?;
+    }
     Ok(())
+}
+
+/// The data's `lo..=hi` (within ±[`LIMIT`]) as an axis: `share` of the
+/// span (at least `least`) added on each side, never empty, on which
+/// plotters would loop forever. No data at all gives -1..1.
+fn axis(lo: f64, hi: f64, share: f64, least: f64) -> (f64, f64) {
+    if !(lo <= hi) {
+        return (-1.0, 1.0);
+    }
+    let magnitude = lo.abs().max(hi.abs());
+    // The last term keeps the span above the spacing of floats this large.
+    let pad = ((hi - lo) * share).max(least).max(magnitude * 1e-9);
+    (lo - pad, hi + pad)
 }
 
 /// Tick labels without trailing noise: `0.5`, `120`, `-0.025`.

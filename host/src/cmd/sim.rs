@@ -54,17 +54,34 @@ impl std::str::FromStr for FaultPlan {
 
     /// `AT:WHAT[:UNTIL]`, e.g. `10:sensor3-missing:12` or `5:pump-silent`.
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        let usage = || format!("'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, pump-silent, pump-refuse");
+        let usage = || {
+            format!(
+                "'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, pump-silent, pump-refuse"
+            )
+        };
         let mut parts = s.split(':');
-        let at_s = parts.next().and_then(|x| x.parse::<f64>().ok()).filter(|x| x.is_finite()).ok_or_else(usage)?;
+        let at_s = parts
+            .next()
+            .and_then(|x| x.parse::<f64>().ok())
+            .filter(|x| x.is_finite())
+            .ok_or_else(usage)?;
         let what = parts.next().ok_or_else(usage)?;
         let until_s = match parts.next() {
-            Some(u) => Some(u.parse::<f64>().ok().filter(|x| x.is_finite() && *x > at_s).ok_or_else(usage)?),
+            Some(u) => Some(
+                u.parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite() && *x > at_s)
+                    .ok_or_else(usage)?,
+            ),
             None => None,
         };
         let sensor = |rest: &str| -> std::result::Result<(usize, String), String> {
             let (n, kind) = rest.split_once('-').ok_or_else(usage)?;
-            let n: usize = n.parse().ok().filter(|n| (1..=8).contains(n)).ok_or_else(usage)?;
+            let n: usize = n
+                .parse()
+                .ok()
+                .filter(|n| (1..=8).contains(n))
+                .ok_or_else(usage)?;
             Ok((n, kind.to_string()))
         };
         let fault = match what {
@@ -80,7 +97,11 @@ impl std::str::FromStr for FaultPlan {
                 _ => return Err(usage()),
             },
         };
-        Ok(Self { at_s, until_s, fault })
+        Ok(Self {
+            at_s,
+            until_s,
+            fault,
+        })
     }
 }
 
@@ -111,6 +132,8 @@ pub struct SimOptions {
     pub faults: Vec<FaultPlan>,
     /// Stop after this long (s); `None` runs until stopped.
     pub duration_s: Option<f64>,
+    /// Where to write the ground truth of every frame sent, if anywhere.
+    pub truth: Option<std::path::PathBuf>,
 }
 
 /// Loads the calibration the rig simulates (the robot's truth and the
@@ -133,9 +156,75 @@ pub fn run_on(options: &SimOptions, mut pty: PtyPort, stop: &AtomicBool) -> Resu
     dispatch!(1, 2, 3, 4, 5, 6, 7, 8)
 }
 
-fn run_rig<const N: usize>(options: &SimOptions, pty: &mut PtyPort, stop: &AtomicBool) -> Result<u64> {
-    let mut rig: Rig<N> = Rig::new(options.calibration.clone(), &options.calibration, options.script, |_| {})
-        .map_err(Error::Device)?;
+/// The ground truth of each frame sent, as CSV: what the monitor's log
+/// should be compared with.
+struct TruthLog {
+    out: std::io::BufWriter<std::fs::File>,
+    path: std::path::PathBuf,
+}
+
+impl TruthLog {
+    fn create(path: &Path, n: usize) -> Result<Self> {
+        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+        let mut log = Self {
+            out: std::io::BufWriter::new(file),
+            path: path.to_path_buf(),
+        };
+        let mut header = String::from("seq,t_s");
+        for i in 1..=n {
+            header += &format!(",f{i}_mn");
+        }
+        header += ",fx_mn,fy_mn,tx_nmm,ty_nmm,dx_mm,dy_mm,thx_deg,thy_deg,tip_mm\n";
+        log.write(header.as_bytes())?;
+        Ok(log)
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> Result<()> {
+        self.out
+            .write_all(bytes)
+            .and_then(|()| self.out.flush())
+            .map_err(|e| Error::io(&self.path, e))
+    }
+
+    fn row(
+        &mut self,
+        seq: u32,
+        t_us: u64,
+        truth: &virtual_rig::TruthSample,
+        n: usize,
+    ) -> Result<()> {
+        let mut line = format!("{seq},{}", t_us as f64 * 1e-6);
+        let [dx, dy, thx, thy] = truth.deflection;
+        let tail = [dx, dy, thx.to_degrees(), thy.to_degrees(), truth.tip_mm];
+        let cells = truth.forces_mn[..n]
+            .iter()
+            .chain(&truth.wrench)
+            .chain(&tail);
+        for x in cells {
+            line += &format!(",{x:.6}");
+        }
+        line.push('\n');
+        self.write(line.as_bytes())
+    }
+}
+
+fn run_rig<const N: usize>(
+    options: &SimOptions,
+    pty: &mut PtyPort,
+    stop: &AtomicBool,
+) -> Result<u64> {
+    let mut rig: Rig<N> = Rig::new(
+        options.calibration.clone(),
+        &options.calibration,
+        options.script,
+        |_| {},
+    )
+    .map_err(Error::Device)?;
+    let mut truth = options
+        .truth
+        .as_deref()
+        .map(|p| TruthLog::create(p, N))
+        .transpose()?;
     let start = Instant::now();
     let mut cycles = 0u64;
     let mut applied = vec![(false, false); options.faults.len()];
@@ -155,9 +244,13 @@ fn run_rig<const N: usize>(options: &SimOptions, pty: &mut PtyPort, stop: &Atomi
                 state.1 = true;
             }
         }
-        rig.time().set_us(u64::try_from(t.as_micros()).unwrap_or(u64::MAX));
-        if rig.poll(pty).is_some() {
+        rig.time()
+            .set_us(u64::try_from(t.as_micros()).unwrap_or(u64::MAX));
+        if let Some(cycle) = rig.poll(pty) {
             cycles += 1;
+            if let (Some(log), true) = (truth.as_mut(), cycle.sent) {
+                log.row(cycle.seq, cycle.t_us, &rig.truth(cycle.t_us), N)?;
+            }
         } else {
             // Nothing due: a conversion takes 5 ms, so 0.1 ms is plenty.
             std::thread::sleep(Duration::from_micros(100));
@@ -178,6 +271,9 @@ pub fn run(options: &SimOptions) -> Result<()> {
     let started = Instant::now();
     let cycles = run_on(options, pty, &stop)?;
     let seconds = started.elapsed().as_secs_f64();
-    eprintln!("sim: {cycles} cycles in {seconds:.1} s ({:.0} per second)", cycles as f64 / seconds.max(1e-9));
+    eprintln!(
+        "sim: {cycles} cycles in {seconds:.1} s ({:.0} per second)",
+        cycles as f64 / seconds.max(1e-9)
+    );
     Ok(())
 }

@@ -4,7 +4,7 @@
 //! so refusals are looked for between chunks and the verdict after commit.
 
 use std::{
-    io::{ErrorKind, Read},
+    io::{ErrorKind, Read, Write},
     path::Path,
     time::{Duration, Instant},
 };
@@ -18,7 +18,10 @@ use serialport::SerialPort;
 use crate::{
     calfile,
     error::{Error, Result},
-    monitor::link::{self, Target},
+    monitor::{
+        display::printable,
+        link::{self, Target},
+    },
 };
 
 /// How long the device has to answer a hello, and to judge the upload.
@@ -68,7 +71,9 @@ pub fn run(calibration: &Path, port: Option<&str>, baud: u32) -> Result<()> {
         decoder: Decoder::new(),
     };
     device.upload(messages, id)?;
-    println!(
+    // The upload is done whether or not anyone still reads stdout.
+    let _ = writeln!(
+        std::io::stdout(),
         "calibration {id} uploaded to {path} and in use ({} bytes, {:.2} s)",
         blob.len(),
         started.elapsed().as_secs_f64()
@@ -182,7 +187,8 @@ fn refused(reason: &RefuseReason) -> Error {
         }
         RefuseReason::InvalidCalibration(detail) => {
             return Error::Device(format!(
-                "the device refused the calibration: invalid: {detail}"
+                "the device refused the calibration: invalid: {}",
+                printable(detail)
             ));
         }
         RefuseReason::Busy => "it is busy; try again",

@@ -5,7 +5,8 @@
 //! large letters when the device alarms, green when it is known safe,
 //! yellow when nothing current is known — unknown is never shown as safe);
 //! per actuator readings and forces beside the tip drawn against the
-//! admissible circle; wrench and deflection; the link's health.
+//! admissible circle; wrench and deflection; the device's faults and log
+//! lines; the link's health.
 
 use std::time::{Duration, Instant};
 
@@ -46,9 +47,11 @@ pub struct View<'a> {
 /// Draws the whole dashboard into `frame`.
 pub fn render(frame: &mut Frame, state: &MonitorState, view: &View) {
     let current = state.current(view.now);
+    // On a short terminal the banner gives up its bottom margin to the readings.
+    let banner_height = if frame.area().height >= 30 { 4 } else { 3 };
     let [title, banner, middle, link, footer] = Layout::vertical([
         Constraint::Length(1),
-        Constraint::Length(4),
+        Constraint::Length(banner_height),
         Constraint::Fill(1),
         Constraint::Length(3),
         Constraint::Length(1),
@@ -57,7 +60,13 @@ pub fn render(frame: &mut Frame, state: &MonitorState, view: &View) {
     frame.render_widget(title_line(state, view), title);
     frame.render_widget(alarm_banner(state, current), banner);
 
-    let canvas_width = (middle.height.saturating_sub(2) * 2 + 2).min(middle.width / 2);
+    // Twice as wide as tall in cells is about square on screen.
+    let canvas_width = middle
+        .height
+        .saturating_sub(2)
+        .saturating_mul(2)
+        .saturating_add(2)
+        .min(middle.width / 2);
     let [left, right] =
         Layout::horizontal([Constraint::Fill(1), Constraint::Length(canvas_width)]).areas(middle);
     let n = current.map_or(0, |f| f.forces_mn.len()) as u16;

@@ -2,17 +2,21 @@
 //! USB CDC tty, or the virtual rig's pseudo-terminal, which the serialport
 //! crate opens alike and puts in raw mode), and sending framed messages.
 
-use std::{io::Write, time::Duration};
+use std::{
+    io::Write,
+    path::{Path, PathBuf},
+    time::Duration,
+};
 
 use protocol::{HostMessage, MAX_HOST_FRAME_LEN, PROTOCOL_VERSION, encode};
-use serialport::{SerialPort, SerialPortType};
+use serialport::SerialPort;
 
 use crate::error::{Error, Result};
 
 /// The Teensy's USB serial: PJRC's vendor id and its serial product id.
 pub const TEENSY_VID_PID: (u16, u16) = (0x16C0, 0x0483);
 /// How long a read waits for bytes: short, so that the screen and Ctrl-C stay responsive.
-pub const READ_TIMEOUT: Duration = Duration::from_millis(10);
+const READ_TIMEOUT: Duration = Duration::from_millis(10);
 
 /// Where the device is.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -38,23 +42,42 @@ impl Target {
     }
 }
 
-/// The first port whose USB ids are the Teensy's.
+/// The first serial port whose USB ids are the Teensy's.
 pub fn find_teensy() -> Result<String> {
-    let ports = serialport::available_ports()
-        .map_err(|e| Error::Device(format!("cannot list serial ports: {e}")))?;
-    ports
-        .into_iter()
-        .find(|p| {
-            matches!(&p.port_type, SerialPortType::UsbPort(usb)
-                if (usb.vid, usb.pid) == TEENSY_VID_PID)
-        })
-        .map(|p| p.port_name)
+    find_usb_tty(Path::new("/sys/class/tty"), TEENSY_VID_PID)
+        .map(|p| p.display().to_string())
         .ok_or_else(|| {
             Error::Device(
                 "no Teensy found (USB 16C0:0483): plug it in, or give its port with --port"
                     .to_string(),
             )
         })
+}
+
+/// Looks through `class` (Linux's `/sys/class/tty`) for a terminal whose
+/// USB device has ids `vid:pid`, and gives its `/dev` path. sysfs is read
+/// directly, so that no libudev is needed to build or run the tool.
+pub fn find_usb_tty(class: &Path, (vid, pid): (u16, u16)) -> Option<PathBuf> {
+    let id = |dir: &Path, name: &str| {
+        let text = std::fs::read_to_string(dir.join(name)).ok()?;
+        u16::from_str_radix(text.trim(), 16).ok()
+    };
+    let mut names: Vec<_> = std::fs::read_dir(class)
+        .ok()?
+        .flatten()
+        .map(|e| e.file_name())
+        .collect();
+    names.sort();
+    names.into_iter().find_map(|name| {
+        let device = std::fs::canonicalize(class.join(&name).join("device")).ok()?;
+        // The interface's parent (or a level above) is the USB device.
+        let usb = device
+            .ancestors()
+            .take(4)
+            .find(|d| id(d, "idVendor").is_some())?;
+        (id(usb, "idVendor") == Some(vid) && id(usb, "idProduct") == Some(pid))
+            .then(|| Path::new("/dev").join(&name))
+    })
 }
 
 /// Opens `path` raw at `baud` (which USB CDC and ptys ignore).
@@ -75,8 +98,9 @@ pub fn send(port: &mut dyn Write, messages: &[HostMessage]) -> std::io::Result<(
             encode(message, &mut buf).map_err(|_| std::io::Error::other("frame too long"))?;
         bytes.extend_from_slice(frame);
     }
-    port.write_all(&bytes)?;
-    port.flush()
+    // No flush: a port writes straight through, and its flush (tcdrain)
+    // could wait forever on a device that has stopped reading.
+    port.write_all(&bytes)
 }
 
 /// Refuses a device that speaks another protocol version.
@@ -89,4 +113,40 @@ pub fn check_version(device_version: u16) -> Result<()> {
          {PROTOCOL_VERSION}: flash matching firmware (otosense flash) or use the otosense \
          that matches it"
     )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A sysfs tree as Linux lays it out: a USB device with its ids, a CDC
+    /// interface under it, and the tty class linking to the interface.
+    #[test]
+    fn finds_the_teensy_by_its_ids_in_sysfs() {
+        let root = tempfile::tempdir().unwrap();
+        let usb = |name: &str, vid: &str, pid: &str| {
+            let dev = root.path().join("devices").join(name);
+            std::fs::create_dir_all(dev.join(format!("{name}:1.0"))).unwrap();
+            std::fs::write(dev.join("idVendor"), format!("{vid}\n")).unwrap();
+            std::fs::write(dev.join("idProduct"), format!("{pid}\n")).unwrap();
+            dev.join(format!("{name}:1.0"))
+        };
+        let class = root.path().join("class");
+        let link = |tty: &str, target: &Path| {
+            std::fs::create_dir_all(class.join(tty)).unwrap();
+            std::os::unix::fs::symlink(target, class.join(tty).join("device")).unwrap();
+        };
+        link("ttyACM0", &usb("1-1", "2341", "0043"));
+        link("ttyACM1", &usb("1-2", "16c0", "0483"));
+        std::fs::create_dir_all(class.join("tty0")).unwrap();
+        assert_eq!(
+            find_usb_tty(&class, TEENSY_VID_PID),
+            Some(PathBuf::from("/dev/ttyACM1"))
+        );
+        assert_eq!(find_usb_tty(&class, (0x1234, 0x5678)), None);
+        assert_eq!(
+            find_usb_tty(&root.path().join("nope"), TEENSY_VID_PID),
+            None
+        );
+    }
 }

@@ -11,6 +11,8 @@ use std::{
 use estimator_core::estimate::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_LEVER_MM};
 use protocol::{DecoderStats, DeviceMessage, EstimateFrame, LogLevel};
 
+use super::display::printable;
+
 /// Tip positions kept for the dashboard's trail.
 const TRAIL_LEN: usize = 200;
 /// Device log lines kept for the dashboard.
@@ -138,18 +140,22 @@ impl MonitorState {
             } => {
                 self.device = Some(DeviceInfo {
                     protocol_version: *protocol_version,
-                    firmware_version: firmware_version.to_string(),
+                    firmware_version: printable(firmware_version),
                     calibration_id: *calibration_id,
                     n_actuators: *n_actuators,
                 });
             }
             DeviceMessage::Estimate(frame) => self.estimate(frame, now),
-            DeviceMessage::Fault { status, .. } => self.device_faults = *status,
+            // The event's word also holds the estimator's flags of that
+            // moment: keep only the device's, the frames say the rest.
+            DeviceMessage::Fault { status, .. } => {
+                self.device_faults = *status & firmware::fault::Fault::all().bits();
+            }
             DeviceMessage::Log { level, text, .. } => {
                 if self.log.len() == LOG_LINES {
                     self.log.pop_front();
                 }
-                self.log.push_back((*level, text.to_string()));
+                self.log.push_back((*level, printable(text)));
             }
             DeviceMessage::CalibrationAck { id } => {
                 if let Some(device) = &mut self.device {
@@ -249,12 +255,11 @@ impl MonitorState {
 /// frame's own `tip_mm` so that the point sits outside the admissible circle
 /// exactly when the device's tip does, whatever lever the device uses.
 ///
-/// The direction is `(dx + L·θy, dy − L·θx)` of INTERFACES.md §2 with the
-/// default lever; `estimator_core::tip_mm` gives only its length.
+/// The direction is the core's tip vector with the default lever.
 fn tip_position(frame: &EstimateFrame) -> Option<[f32; 2]> {
     let d = &frame.deflection;
-    let lever = DEFAULT_LEVER_MM as f32;
-    let (x, y) = (d.dx_mm + lever * d.thy_rad, d.dy_mm - lever * d.thx_rad);
+    let u = nalgebra::Vector4::new(d.dx_mm, d.dy_mm, d.thx_rad, d.thy_rad);
+    let [x, y] = estimator_core::tip_vector_mm(&u, DEFAULT_LEVER_MM as f32);
     let norm = x.hypot(y);
     let tip = frame.tip_mm;
     if !(tip.is_finite() && norm.is_finite()) {

@@ -156,3 +156,21 @@ fn disconnected_is_not_shown_as_safe() {
     assert_eq!(buffer[(x, y)].bg, Color::Yellow);
     find(&buffer, "warn    sensor 2 slow");
 }
+
+#[test]
+fn any_terminal_size_draws() {
+    let now = Instant::now();
+    let session = session(|f| f.alarm = true, now);
+    for (w, h) in [(1, 1), (12, 4), (40, 12), (80, 24), (240, 70)] {
+        let mut terminal = Terminal::new(TestBackend::new(w, h)).expect("terminal");
+        let view = View {
+            now,
+            elapsed: Duration::ZERO,
+            recording: &[],
+            notice: "",
+        };
+        terminal
+            .draw(|f| render(f, &session.state, &view))
+            .expect("draw");
+    }
+}

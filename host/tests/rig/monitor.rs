@@ -22,7 +22,7 @@ use protocol::DeviceMessage;
 
 fn monitor(port: &str, extra: &[&str]) -> Child {
     otosense()
-        .args(["monitor", "--port", port, "--headless"])
+        .args(["monitor", "--port", port])
         .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -74,7 +74,15 @@ fn every_frame_sent_is_logged_and_garbage_is_counted() {
     let (csv_s, mcap_s) = (csv.display().to_string(), mcap.display().to_string());
     let child = monitor(
         &device.path,
-        &["--duration", "2", "--log", &csv_s, "--mcap", &mcap_s],
+        &[
+            "--headless",
+            "--duration",
+            "2",
+            "--log",
+            &csv_s,
+            "--mcap",
+            &mcap_s,
+        ],
     );
     device.wait_for_stream_start();
     device.send([estimates(0..150), vec![1, 2, 3, 0], estimates(150..200)].concat());
@@ -108,6 +116,7 @@ fn a_killed_device_leaves_a_whole_log_and_the_monitor_goes_on() {
     let dir = tempfile::tempdir().expect("tempdir");
     let csv = dir.path().join("run.csv");
     let csv_s = csv.display().to_string();
+    // No --headless: with stdout not a terminal it prints status lines anyway.
     let child = monitor(&device.path, &["--duration", "3", "--log", &csv_s]);
     device.wait_for_stream_start();
     let cut = frame(&DeviceMessage::Estimate(estimate(50)));
@@ -120,6 +129,11 @@ fn a_killed_device_leaves_a_whole_log_and_the_monitor_goes_on() {
     assert_eq!(seqs(&csv), (0..50).collect::<Vec<_>>());
     assert!(err.contains("disconnected from"), "{err}");
     assert!(err.contains("monitor: 50 frames, 0 lost"), "{err}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.lines().any(|l| l.ends_with("· disconnected")),
+        "{stdout}"
+    );
 }
 
 #[test]
@@ -132,7 +146,7 @@ fn unplug_and_replug_reconnects_and_keeps_logging() {
     let csv_s = csv.display().to_string();
     let child = monitor(
         &port.display().to_string(),
-        &["--duration", "4", "--log", &csv_s],
+        &["--headless", "--duration", "4", "--log", &csv_s],
     );
     first.wait_for_stream_start();
     first.send(estimates(0..20));
@@ -165,7 +179,10 @@ fn ctrl_c_flushes_and_finishes_the_files() {
     let dir = tempfile::tempdir().expect("tempdir");
     let (csv, mcap) = (dir.path().join("run.csv"), dir.path().join("run.mcap"));
     let (csv_s, mcap_s) = (csv.display().to_string(), mcap.display().to_string());
-    let child = monitor(&device.path, &["--log", &csv_s, "--mcap", &mcap_s]);
+    let child = monitor(
+        &device.path,
+        &["--headless", "--log", &csv_s, "--mcap", &mcap_s],
+    );
     device.wait_for_stream_start();
     device.send(estimates(0..100));
     wait_rows(&csv, 100);
@@ -184,7 +201,7 @@ fn a_device_of_another_protocol_version_is_refused() {
         protocol_version: Some(9),
         ..Behaviour::default()
     });
-    let out = monitor(&device.path, &["--duration", "20"])
+    let out = monitor(&device.path, &["--headless", "--duration", "20"])
         .wait_with_output()
         .expect("monitor ends");
     assert_eq!(out.status.code(), Some(5));
@@ -197,7 +214,7 @@ fn a_device_of_another_protocol_version_is_refused() {
 
 #[test]
 fn a_missing_port_is_one_line() {
-    let out = monitor("/nonexistent/ttyACM9", &["--duration", "1"])
+    let out = monitor("/nonexistent/ttyACM9", &["--headless", "--duration", "1"])
         .wait_with_output()
         .expect("monitor ends");
     assert_eq!(out.status.code(), Some(5));
@@ -210,7 +227,7 @@ fn a_missing_port_is_one_line() {
 }
 
 #[test]
-fn the_dashboard_draws_on_a_terminal_and_quits_on_q() {
+fn the_dashboard_draws_on_a_terminal_and_ctrl_c_gives_it_back() {
     use std::{
         fs::File,
         io::{Read, Write},
@@ -262,7 +279,8 @@ fn the_dashboard_draws_on_a_terminal_and_quits_on_q() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    screen.write_all(b"q").expect("press q");
+    // In raw mode Ctrl-C is a key, not a signal.
+    screen.write_all(b"\x03").expect("press Ctrl-C");
     let out = child.wait_with_output().expect("monitor ends");
     drop(screen);
     let _ = reader.join();
@@ -275,4 +293,23 @@ fn the_dashboard_draws_on_a_terminal_and_quits_on_q() {
         shown.contains("\u{1b}[?1049l"),
         "the terminal was given back"
     );
+}
+
+#[test]
+fn a_closed_stdout_does_not_stop_the_recording() {
+    let device = FakeDevice::start(Behaviour::default());
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("run.csv");
+    let csv_s = csv.display().to_string();
+    let mut child = monitor(
+        &device.path,
+        &["--headless", "--duration", "2.5", "--log", &csv_s],
+    );
+    drop(child.stdout.take());
+    device.wait_for_stream_start();
+    device.send(estimates(0..10));
+    let out = child.wait_with_output().expect("monitor ends");
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("monitor: 10 frames"));
+    assert_eq!(seqs(&csv).len(), 10);
 }

@@ -155,3 +155,39 @@ fn the_sample_trial_plots() {
     let (w, h, _) = decode(&png);
     assert_eq!((w, h), (1600, 70 + 8 * 300));
 }
+
+#[test]
+fn odd_numbers_plot_or_are_refused_in_one_line() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cases = [
+        ("huge", "t_s,f1_mn\n0,1.7e308\n1,-1.7e308\n2,1\n", 0),
+        ("flat", "t_s,f1_mn\n0,5\n1,5\n", 0),
+        ("single", "t_s,f1_mn,alarm\n3,1,1\n", 0),
+        ("same time, far out", "t_s,f1_mn\n1e17,1\n1e17,2\n", 0),
+        ("all empty", "t_s,f1_mn\n0,\n1,nan\n", 0),
+        ("infinite time", "t_s,f1_mn\n0,1\ninf,2\n", 3),
+        ("time beyond any scale", "t_s,f1_mn\n0,1\n1.7e308,2\n", 3),
+    ];
+    for (what, text, code) in cases {
+        let (csv, png) = (dir.path().join("e.csv"), dir.path().join("e.png"));
+        std::fs::write(&csv, text).expect("write");
+        let out = otosense()
+            .arg("plot")
+            .arg(&csv)
+            .arg("-o")
+            .arg(&png)
+            .output()
+            .expect("plot runs");
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(code), "{what}: {err}");
+        if code == 0 {
+            assert_eq!(decode(&png).0, 1600, "{what}");
+        } else {
+            assert_eq!(err.lines().count(), 1, "{what}: {err}");
+            assert!(
+                err.contains("e.csv:3:1: t_s is not a usable time"),
+                "{what}: {err}"
+            );
+        }
+    }
+}

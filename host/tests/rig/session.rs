@@ -144,7 +144,7 @@ fn faults_and_log_lines_are_kept() {
     let log = DeviceMessage::Log {
         t_us: 6,
         level: protocol::LogLevel::Warn,
-        text: protocol::heapless::String::try_from("pump slow").expect("short"),
+        text: protocol::heapless::String::try_from("pump\u{1b}[2J slow").expect("short"),
     };
     let stream = [
         frame(&fault),
@@ -159,10 +159,9 @@ fn faults_and_log_lines_are_kept() {
         otosense::monitor::display::status_text(word),
         "sensor_fault;sensor_missing;pump_stale"
     );
-    assert_eq!(
-        session.state.log.back().map(|l| l.1.as_str()),
-        Some("pump slow")
-    );
+    // A terminal must never see the device's escape sequences.
+    let line = session.state.log.back().map(|l| l.1.as_str());
+    assert_eq!(line, Some("pump\u{fffd}[2J slow"));
     assert!(
         session
             .state

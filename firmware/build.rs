@@ -1,0 +1,92 @@
+//! Board builds only (the `board` feature): compiles the default calibration
+//! into the binary and writes its linker script. A host build of the library
+//! does nothing here, so `cargo test` stays fast.
+//!
+//! The calibration is the TOML file at `$OTOSENSE_CALIBRATION`, or else the
+//! repository's `data/sample/calibration.toml`; a relative path is taken from
+//! the workspace root. It is parsed and validated with the host's own crate,
+//! cast to the device's `f32`, and written postcard-encoded (what a host
+//! upload carries) to `$OUT_DIR/calibration.postcard`, with its number of
+//! actuators in `$OUT_DIR/calibration_actuators.rs` so that the binary can
+//! refuse at compile time a calibration for another rig.
+//!
+//! The linker script, `otosense.x`, is the bsp's `t4link.x` (same FlexRAM
+//! banks and placement) with a larger stack and no heap: the device loop
+//! lives in `main`'s frame (about 43 KB, the device struct and its start-up
+//! temporaries) and decoding a calibration takes another 19 KB below it.
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    println!("cargo:rerun-if-changed=build.rs");
+    #[cfg(feature = "board")]
+    board::run()?;
+    Ok(())
+}
+
+#[cfg(feature = "board")]
+mod board {
+    use std::{env, error::Error, fs, path::PathBuf};
+
+    /// Where the calibration comes from, when the variable is not set.
+    const DEFAULT_CALIBRATION: &str = "data/sample/calibration.toml";
+    const CALIBRATION_VAR: &str = "OTOSENSE_CALIBRATION";
+
+    pub fn run() -> Result<(), Box<dyn Error>> {
+        let manifest = PathBuf::from(env::var("CARGO_MANIFEST_DIR")?);
+        let workspace = manifest.parent().ok_or("the firmware has no workspace")?;
+        let out = PathBuf::from(env::var("OUT_DIR")?);
+
+        println!("cargo:rerun-if-env-changed={CALIBRATION_VAR}");
+        let path = workspace.join(
+            env::var_os(CALIBRATION_VAR).map_or_else(|| DEFAULT_CALIBRATION.into(), PathBuf::from),
+        );
+        println!("cargo:rerun-if-changed={}", path.display());
+        let text = fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let estimator = calfile::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        let device = estimator.calibration().cast::<f32>();
+        device
+            .validate()
+            .map_err(|e| format!("{}: invalid in single precision: {e}", path.display()))?;
+        fs::write(
+            out.join("calibration.postcard"),
+            postcard::to_stdvec(&device)?,
+        )?;
+        fs::write(
+            out.join("calibration_actuators.rs"),
+            device.actuators.len().to_string(),
+        )?;
+
+        if env::var("CARGO_CFG_TARGET_OS")? == "none" {
+            link()?;
+        }
+        Ok(())
+    }
+
+    /// Stack: the deepest path the call graph shows is about 63 KB (`main`,
+    /// then a calibration upload's decode), plus formatting through `dyn`
+    /// calls and an interrupt frame. DTCM has 320 KB; the statics take 10.
+    const STACK_BYTES: usize = 96 * 1024;
+
+    /// Writes `otosense.x` (on the search path) and links the binary with it.
+    fn link() -> Result<(), Box<dyn Error>> {
+        use imxrt_rt::{Family, FlexRamBanks, Memory, RuntimeBuilder};
+        // As teensy4-bsp 0.6's build script, but for the stack and heap.
+        RuntimeBuilder::from_flexspi(Family::Imxrt1060, 1984 * 1024)
+            .flexram_banks(FlexRamBanks {
+                ocram: 0,
+                itcm: 6,
+                dtcm: 10,
+            })
+            .heap_size(0)
+            .stack(Memory::Dtcm)
+            .stack_size(STACK_BYTES)
+            .vectors(Memory::Dtcm)
+            .text(Memory::Itcm)
+            .data(Memory::Dtcm)
+            .bss(Memory::Dtcm)
+            .uninit(Memory::Ocram)
+            .linker_script_name("otosense.x")
+            .build()?;
+        println!("cargo:rustc-link-arg-bins=-Totosense.x");
+        Ok(())
+    }
+}

@@ -1,0 +1,189 @@
+//! LPUART6 at 115200 baud 8N1 on pins 1 (TX) and 0 (RX), to the TMCM-6214
+//! through an RS-485 transceiver, as the `embedded-io` port the TMCL client
+//! takes.
+//!
+//! Interrupt-fed both ways. The LPUART holds one word each way (its FIFOs
+//! are off after the HAL's reset; on, they hold four, 350 µs), and one pass
+//! of the main loop can spend longer than that in blocking I²C transfers:
+//! reading and restarting six sensors is about 1.5 ms. Polled from the loop,
+//! a TMCL reply arriving then would overrun the receiver, and a request
+//! would go out a byte per pass. So the LPUART6 interrupt moves each
+//! received byte into a ring and the next queued byte out, and the loop
+//! only touches the rings, inside short critical sections.
+//!
+//! The transceiver is assumed to switch direction by itself (an
+//! auto-direction part, 3.3 V logic) and not to echo the request back to
+//! RX. One that echoes would hand the TMCL client its own request as the
+//! reply: every exchange would fail as a protocol error (`pump_error`, the
+//! alarm raised), not pass silently.
+
+use core::cell::RefCell;
+
+use critical_section::Mutex;
+use embedded_io::{ErrorKind, ErrorType, Read, ReadReady, Write, WriteReady};
+use heapless::Deque;
+use teensy4_bsp::{
+    board::{self, Lpuart},
+    hal::lpuart::{Interrupts, Status},
+    pins::common::{P0, P1},
+    ral::{self, interrupt},
+};
+
+/// The TMCM-6214's default serial rate.
+pub const BAUD: u32 = 115_200;
+/// Received bytes not yet read: several replies' worth (a reply is 9).
+const RX_RING: usize = 64;
+/// Bytes waiting to go out: a few requests' worth (a request is 9).
+const TX_RING: usize = 32;
+
+/// What a read reports, once, after bytes were lost or garbled on the way
+/// in (overrun, framing, noise, parity, or the ring full).
+const LINE_FAULT: ErrorKind = ErrorKind::InvalidData;
+
+/// What the interrupt and the loop share.
+struct Line {
+    uart: Lpuart,
+    /// A second handle to LPUART6, for CTRL.TIE alone: the HAL changes
+    /// interrupt enables only with the peripheral disabled, which flushes it.
+    ctrl: ral::lpuart::LPUART6,
+    rx: Deque<u8, RX_RING>,
+    tx: Deque<u8, TX_RING>,
+    fault: bool,
+}
+
+impl Line {
+    /// The interrupt's work: take what arrived, send the next byte.
+    fn service(&mut self) {
+        // One word in the data register, one more in the shifter at most.
+        for _ in 0..2 {
+            match self.uart.try_read() {
+                Ok(Some(byte)) => {
+                    if self.rx.push_back(byte).is_err() {
+                        self.fault = true;
+                    }
+                }
+                Ok(None) => break,
+                Err(_) => self.fault = true,
+            }
+        }
+        if self.uart.status().contains(Status::OVERRUN) {
+            // The receiver takes nothing more until this is cleared.
+            self.uart.clear_status(Status::OVERRUN);
+            self.fault = true;
+        }
+        if self.uart.status().contains(Status::TRANSMIT_EMPTY)
+            && let Some(byte) = self.tx.pop_front()
+        {
+            self.uart.write_byte(byte);
+        }
+        self.arm_transmit();
+    }
+
+    /// Asks for the transmit interrupt while bytes wait to go out.
+    fn arm_transmit(&mut self) {
+        let tie = u32::from(!self.tx.is_empty());
+        ral::modify_reg!(ral::lpuart, self.ctrl, CTRL, TIE: tie);
+    }
+}
+
+static LINE: Mutex<RefCell<Option<Line>>> = Mutex::new(RefCell::new(None));
+
+/// Runs `f` on the shared line in a critical section; `None` before
+/// [`TmclPort::open`] (never after: nothing else borrows it).
+fn with_line<R>(f: impl FnOnce(&mut Line) -> R) -> Option<R> {
+    critical_section::with(|cs| {
+        let mut line = LINE.borrow(cs).try_borrow_mut().ok()?;
+        line.as_mut().map(f)
+    })
+}
+
+#[teensy4_bsp::rt::interrupt]
+fn LPUART6() {
+    with_line(Line::service);
+}
+
+/// The TMCL client's port: a handle to the rings.
+pub struct TmclPort {
+    _line: (),
+}
+
+impl TmclPort {
+    /// Configures LPUART6 and its interrupt.
+    pub fn open(lpuart6: ral::lpuart::LPUART6, tx: P1, rx: P0) -> Self {
+        let mut uart = board::lpuart(lpuart6, tx, rx, BAUD);
+        uart.disable(|uart| uart.set_interrupts(Interrupts::RECEIVE_FULL | Interrupts::OVERRUN));
+        // SAFETY: an alias of LPUART6's registers that only ever changes
+        // CTRL.TIE, and only inside the same critical sections as every use
+        // of `uart`, so the two never race on CTRL.
+        let ctrl = unsafe { ral::lpuart::LPUART6::instance() };
+        let line = Line {
+            uart,
+            ctrl,
+            rx: Deque::new(),
+            tx: Deque::new(),
+            fault: false,
+        };
+        critical_section::with(|cs| LINE.borrow(cs).replace(Some(line)));
+        // SAFETY: the handler only touches `LINE` through its critical
+        // section; no critical section in this program relies on masking.
+        unsafe { cortex_m::peripheral::NVIC::unmask(interrupt::LPUART6) };
+        Self { _line: () }
+    }
+}
+
+impl ErrorType for TmclPort {
+    type Error = ErrorKind;
+}
+
+impl ReadReady for TmclPort {
+    /// True when a byte or a fault waits for `read`.
+    fn read_ready(&mut self) -> Result<bool, ErrorKind> {
+        Ok(with_line(|l| l.fault || !l.rx.is_empty()).unwrap_or(false))
+    }
+}
+
+impl Read for TmclPort {
+    /// What has arrived, up to `buf.len()`; 0 when nothing has (never waits).
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, ErrorKind> {
+        with_line(|l| {
+            if core::mem::take(&mut l.fault) {
+                return Err(LINE_FAULT);
+            }
+            let mut n = 0;
+            for (slot, byte) in buf.iter_mut().zip(core::iter::from_fn(|| l.rx.pop_front())) {
+                *slot = byte;
+                n += 1;
+            }
+            Ok(n)
+        })
+        .unwrap_or(Ok(0))
+    }
+}
+
+impl WriteReady for TmclPort {
+    /// True when the transmit ring has room.
+    fn write_ready(&mut self) -> Result<bool, ErrorKind> {
+        Ok(with_line(|l| !l.tx.is_full()).unwrap_or(false))
+    }
+}
+
+impl Write for TmclPort {
+    /// Queues what fits, up to `buf.len()`; 0 when the ring is full.
+    fn write(&mut self, buf: &[u8]) -> Result<usize, ErrorKind> {
+        Ok(with_line(|l| {
+            let n = buf
+                .iter()
+                .take_while(|&&b| l.tx.push_back(b).is_ok())
+                .count();
+            l.arm_transmit();
+            n
+        })
+        .unwrap_or(0))
+    }
+
+    /// Nothing to wait for: the interrupt sends what is queued, and the
+    /// transceiver turns the line around by itself.
+    fn flush(&mut self) -> Result<(), ErrorKind> {
+        Ok(())
+    }
+}

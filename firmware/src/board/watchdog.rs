@@ -1,0 +1,67 @@
+//! RTWDOG (WDOG3): resets the chip when the device loop stops completing
+//! cycles.
+//!
+//! Clocked by the 32.768 kHz LPO, not by the PLLs that clock the core, and
+//! left reconfigurable (CS.UPDATE) so that a loader or a later firmware can
+//! still take it over. imxrt-rt disables it at reset, so every boot starts
+//! without it until [`Watchdog::start`].
+
+use teensy4_bsp::ral::{self, ccm::CCM, rtwdog::RTWDOG};
+
+const LPO_HZ: u32 = 32_768;
+/// Written to CNT: unlocks configuration, then refreshes the count.
+const UNLOCK: u32 = 0xD928_C520;
+const REFRESH: u32 = 0xB480_A602;
+/// Register reads to wait for the unlock and the reconfiguration, each a
+/// few bus cycles; the bound keeps a dead peripheral from hanging boot.
+const HANDSHAKE_READS: u32 = 10_000;
+
+/// The watchdog did not take its configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NotStarted {
+    /// CS.ULK never rose after the unlock word.
+    Locked,
+    /// CS.RCS never rose after the new configuration.
+    Rejected,
+}
+
+/// The running watchdog; [`feed`](Self::feed) it within the timeout.
+pub struct Watchdog(RTWDOG);
+
+impl Watchdog {
+    /// Starts it with a timeout of `TIMEOUT_MS` (1 to 2000 ms).
+    pub fn start<const TIMEOUT_MS: u32>(wdog: RTWDOG, ccm: &mut CCM) -> Result<Self, NotStarted> {
+        let toval = const {
+            let ticks = LPO_HZ * TIMEOUT_MS / 1_000;
+            assert!(
+                ticks > 0 && ticks <= 0xFFFF,
+                "TOVAL is 16 bits of LPO ticks"
+            );
+            ticks
+        };
+        // The wdog3 clock gate (on from reset; the bsp leaves it alone).
+        ral::modify_reg!(ral::ccm, ccm, CCGR5, CG2: 0b11);
+        // The writes after the unlock must land within 255 bus cycles.
+        critical_section::with(|_| {
+            ral::write_reg!(ral::rtwdog, wdog, CNT, UNLOCK);
+            wait(|| ral::read_reg!(ral::rtwdog, wdog, CS, ULK == ULK_1))
+                .ok_or(NotStarted::Locked)?;
+            ral::write_reg!(ral::rtwdog, wdog, WIN, 0);
+            ral::write_reg!(ral::rtwdog, wdog, TOVAL, toval);
+            ral::write_reg!(ral::rtwdog, wdog, CS,
+                CMD32EN: CMD32EN_1, CLK: CLK_1, EN: EN_1, UPDATE: UPDATE_1, FLG: FLG_1);
+            wait(|| ral::read_reg!(ral::rtwdog, wdog, CS, RCS == RCS_1)).ok_or(NotStarted::Rejected)
+        })?;
+        Ok(Self(wdog))
+    }
+
+    /// Restarts the count.
+    pub fn feed(&mut self) {
+        ral::write_reg!(ral::rtwdog, self.0, CNT, REFRESH);
+    }
+}
+
+/// `Some` once `done` holds, within [`HANDSHAKE_READS`] tries.
+fn wait(done: impl Fn() -> bool) -> Option<()> {
+    (0..HANDSHAKE_READS).any(|_| done()).then_some(())
+}

@@ -1,0 +1,163 @@
+//! The otosense firmware for the Teensy 4.0: wires the board's pins, buses,
+//! USB, watchdog and alarm pin to the firmware library's device loop, and
+//! runs it.
+//!
+//! # One loop, one interrupt
+//!
+//! Every part of the device loop is a non-blocking poll, so a superloop
+//! that polls USB, then the device, then feeds the watchdog keeps
+//! everything responsive with nothing shared to lock: the loop owns every
+//! part. The exception is the TMCL line, whose LPUART holds a single word
+//! each way while one pass of the loop can block in I²C transfers for about
+//! 1.5 ms; its interrupt fills and drains two small rings
+//! ([`board::tmcl_port`]). USB needs only to be polled within a few ms.
+//!
+//! RTIC would pay for itself once the loop could no longer give some part
+//! its latency: USB served from its interrupt (blocking transfers grown
+//! long), work at fixed rates rather than as the sensors finish, or
+//! several interrupt-driven parts that share state and need priorities.
+//!
+//! # The watchdog
+//!
+//! Fed once per completed cycle, not per pass: a loop that still spins but
+//! no longer completes cycles has stopped the alarm's work as surely as a
+//! hung one. The device ends a cycle at the latest `max_cycle_us` (12 ms)
+//! after the last, whatever the sensors do, so [`WATCHDOG_TIMEOUT_MS`]
+//! leaves a margin of eight.
+//!
+//! # Panics
+//!
+//! The handler raises the alarm (pin to its active level, LED on) and waits
+//! for the watchdog, which resets the board; the device then boots with the
+//! alarm raised. Wiring and level: [`board::alarm`].
+#![no_std]
+#![no_main]
+#![deny(clippy::undocumented_unsafe_blocks)]
+
+mod board;
+
+use firmware::{
+    Device, DeviceConfig,
+    mprls::{self, Mprls},
+    tmcl::SyringeGeometry,
+};
+use protocol::LogLevel;
+use teensy4_bsp::{self as bsp, ral};
+use xca9548a::{SlaveAddr, Xca9548a};
+
+use board::{alarm, clock::Micros, tmcl_port::TmclPort, usb::Usb, watchdog::Watchdog};
+
+/// Actuators on the rig: sensors, pumps and calibration entries alike.
+const ACTUATORS: usize = 6;
+/// Mux channel of each actuator's sensor, in the order of the mux's
+/// `split()` parts used below (actuator i on channel i).
+const SENSOR_CHANNELS: [u8; ACTUATORS] = [0, 1, 2, 3, 4, 5];
+
+/// The pumps: a 1 mL syringe (bore 4.61 mm, about 60 mm of stroke per mL)
+/// on a lead screw advancing 0.5 mm per turn of a 200-step motor driven at
+/// 256 microsteps: about 1.6e-4 µL per microstep.
+const SYRINGE_BORE_MM: f32 = 4.61;
+/// Lead screw advance per motor turn (mm).
+const LEAD_MM_PER_REV: f32 = 0.5;
+/// Full steps per motor turn (1.8° steppers).
+const STEPS_PER_REV: u16 = 200;
+/// The TMCM-6214's microstep resolution.
+const MICROSTEPS: u16 = 256;
+
+/// No completed cycle for this long resets the board.
+const WATCHDOG_TIMEOUT_MS: u32 = 100;
+
+/// The compiled-in default calibration (postcard `Calibration<f32>`, made
+/// by build.rs); an upload from the host replaces it until reset.
+static DEFAULT_CALIBRATION: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/calibration.postcard"));
+const _: () = assert!(
+    include!(concat!(env!("OUT_DIR"), "/calibration_actuators.rs")) == ACTUATORS,
+    "the compiled-in calibration is for another number of actuators: set OTOSENSE_CALIBRATION"
+);
+
+#[bsp::rt::entry]
+fn main() -> ! {
+    let bsp::board::Resources {
+        pins,
+        mut gpio2,
+        mut gpio4,
+        gpt1,
+        lpi2c1,
+        lpuart6,
+        usb,
+        mut ccm,
+        ..
+    } = bsp::board::t40(bsp::board::instances());
+    // SAFETY: `t40` took every peripheral instance and dropped RTWDOG's
+    // unused (Resources has no watchdog); this is the program's only handle.
+    let rtwdog = unsafe { ral::rtwdog::RTWDOG::instance() };
+
+    // Raised before anything else can go wrong.
+    let output = alarm::output(&mut gpio4, pins.p2, &mut gpio2, pins.p13);
+    let clock = Micros::start(gpt1);
+
+    let mut mux = Xca9548a::new(
+        board::i2c::open(lpi2c1, pins.p19, pins.p18),
+        SlaveAddr::default(),
+    );
+    let found = mprls::find_sensors(&mut mux, &SENSOR_CHANNELS, mprls::DEFAULT_ADDRESS);
+    let parts = mux.split();
+    let sensors = [
+        parts.i2c0, parts.i2c1, parts.i2c2, parts.i2c3, parts.i2c4, parts.i2c5,
+    ]
+    .map(|channel| Mprls::new(channel, mprls::DEFAULT_ADDRESS));
+
+    let pumps = TmclPort::open(lpuart6, pins.p1, pins.p0);
+
+    let usb_bus = board::usb::bus(usb);
+    let mut usb = Usb::new(&usb_bus);
+
+    let syringe = SyringeGeometry::from_mechanics(
+        SYRINGE_BORE_MM,
+        LEAD_MM_PER_REV,
+        STEPS_PER_REV,
+        MICROSTEPS,
+    );
+    let config = DeviceConfig::new([syringe; ACTUATORS]);
+    let mut device = Device::new(sensors, pumps, output, config, DEFAULT_CALIBRATION);
+
+    match found {
+        Ok(mask) => device.log(
+            LogLevel::Info,
+            format_args!(
+                "{} of {ACTUATORS} sensors answer: mux channel mask {mask:#010b} (bit n = channel n)",
+                mask.count_ones()
+            ),
+        ),
+        Err(e) => device.log(LogLevel::Error, format_args!("sensor scan failed: {e}")),
+    }
+
+    let mut watchdog = match Watchdog::start::<WATCHDOG_TIMEOUT_MS>(rtwdog, &mut ccm) {
+        Ok(watchdog) => Some(watchdog),
+        Err(e) => {
+            device.log(LogLevel::Error, format_args!("watchdog not started: {e:?}"));
+            None
+        }
+    };
+
+    loop {
+        let host = usb.poll();
+        if device.poll(&clock, host).is_some()
+            && let Some(watchdog) = &mut watchdog
+        {
+            watchdog.feed();
+        }
+    }
+}
+
+/// Leaves the alarm raised and waits, with interrupts off, for the
+/// watchdog to reset the board.
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo) -> ! {
+    cortex_m::interrupt::disable();
+    alarm::raise_from_panic();
+    loop {
+        core::hint::spin_loop();
+    }
+}

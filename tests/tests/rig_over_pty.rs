@@ -1,0 +1,217 @@
+//! The virtual rig and the monitor, as two processes over a real
+//! pseudo-terminal (issue 4): nothing sent is lost from the log, the
+//! estimates match the rig's ground truth, the MCAP file reads back, and
+//! Ctrl-C or a killed rig leave complete files.
+
+use std::{
+    collections::{BTreeMap, BTreeSet},
+    io::{BufRead, BufReader},
+    path::Path,
+    process::{Child, Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use nix::{sys::signal, unistd::Pid};
+use system_tests::{otosense_bin, sample};
+
+/// Starts `otosense sim`; returns it and the pty path from its first line.
+fn start_sim(extra: &[&str]) -> (Child, String) {
+    let mut sim = Command::new(otosense_bin())
+        .args([
+            "sim",
+            "--calibration",
+            sample("calibration.toml").to_str().unwrap(),
+        ])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start sim");
+    let mut line = String::new();
+    BufReader::new(sim.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let path = line.trim().to_string();
+    assert!(path.starts_with("/dev/pts/"), "first line: {line:?}");
+    (sim, path)
+}
+
+fn monitor(port: &str, dir: &Path, duration_s: &str) -> Child {
+    Command::new(otosense_bin())
+        .args([
+            "monitor",
+            "--port",
+            port,
+            "--headless",
+            "--duration",
+            duration_s,
+        ])
+        .arg("--log")
+        .arg(dir.join("run.csv"))
+        .arg("--mcap")
+        .arg(dir.join("run.mcap"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start monitor")
+}
+
+fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(start.elapsed() < limit, "did not finish within {limit:?}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn interrupt(child: &Child) {
+    signal::kill(Pid::from_raw(child.id() as i32), signal::Signal::SIGINT).unwrap();
+}
+
+/// A CSV as rows of named cells; every row must be as wide as the header.
+fn read_csv(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), header.len(), "incomplete row: {l}");
+            header
+                .iter()
+                .zip(cells)
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn num(row: &BTreeMap<String, String>, key: &str) -> f64 {
+    row[key].parse().unwrap_or(f64::NAN)
+}
+
+#[test]
+fn every_frame_sent_is_logged_and_matches_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth_path = dir.path().join("truth.csv");
+    let (mut sim, port) = start_sim(&["--truth", truth_path.to_str().unwrap()]);
+    let mut mon = monitor(&port, dir.path(), "5");
+    let status = wait(&mut mon, Duration::from_secs(30));
+    interrupt(&sim);
+    wait(&mut sim, Duration::from_secs(10));
+    let out = mon.wait_with_output().unwrap();
+    assert!(status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+
+    let log = read_csv(&dir.path().join("run.csv"));
+    let truth: BTreeMap<u64, BTreeMap<String, String>> = read_csv(&truth_path)
+        .into_iter()
+        .map(|r| (num(&r, "seq") as u64, r))
+        .collect();
+    let logged: BTreeSet<u64> = log.iter().map(|r| num(r, "seq") as u64).collect();
+    assert!(log.len() > 700, "{} frames in 5 s", log.len());
+    // Every frame the rig sent up to the last one logged is in the log.
+    let last = *logged.iter().max().unwrap();
+    let sent: BTreeSet<u64> = truth.keys().copied().filter(|&s| s <= last).collect();
+    let missing: Vec<_> = sent.difference(&logged).collect();
+    assert!(
+        missing.is_empty(),
+        "{} frames lost: {:?}",
+        missing.len(),
+        &missing[..missing.len().min(10)]
+    );
+    assert_eq!(logged.len(), log.len(), "no frame logged twice");
+
+    // After deployment the estimates track the truth (the sample set's
+    // budget: a few mN, a few µm).
+    let (mut force, mut dx, mut n) = (0.0, 0.0, 0.0);
+    for row in log.iter().filter(|r| num(r, "t_s") > 3.5) {
+        let t = &truth[&(num(row, "seq") as u64)];
+        for i in 1..=6 {
+            let key = format!("f{i}_mn");
+            force += (num(row, &key) - num(t, &key)).abs();
+        }
+        dx += (num(row, "dx_mm") - num(t, "dx_mm")).abs();
+        n += 1.0;
+        assert_eq!(row["status"], "ok");
+    }
+    assert!(n > 100.0, "{n} deployed rows");
+    let (force, dx) = (force / (6.0 * n), dx / n);
+    println!("over the pty: force MAE {force:.2} mN, dx MAE {dx:.4} mm, {n} rows");
+    assert!(force < 8.0 && dx < 0.01, "{force} {dx}");
+    // Raw readings are logged too.
+    assert!(
+        num(&log[log.len() - 1], "p1_kpa") > 100.0 && num(&log[log.len() - 1], "v1_ul") > 100.0
+    );
+
+    // The MCAP file reads back with one estimate message per logged row.
+    let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    let mut per_topic: BTreeMap<String, usize> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        assert_eq!(message.channel.message_encoding, "json");
+        let schema = message.channel.schema.as_ref().expect("schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        serde_json::from_slice::<serde_json::Value>(&message.data).expect("json message");
+        *per_topic.entry(message.channel.topic.clone()).or_default() += 1;
+    }
+    let estimates = per_topic
+        .iter()
+        .find(|(t, _)| t.contains("estimate"))
+        .map(|(_, n)| *n);
+    assert_eq!(estimates, Some(log.len()), "{per_topic:?}");
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("summary section: the file was finished");
+    assert!(summary.stats.is_some());
+}
+
+#[test]
+fn ctrl_c_leaves_complete_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut sim, port) = start_sim(&[]);
+    let mut mon = monitor(&port, dir.path(), "30");
+    std::thread::sleep(Duration::from_secs(2));
+    interrupt(&mon);
+    let status = wait(&mut mon, Duration::from_secs(10));
+    interrupt(&sim);
+    wait(&mut sim, Duration::from_secs(10));
+    assert!(status.success(), "Ctrl-C is a normal end");
+    let log = read_csv(&dir.path().join("run.csv"));
+    assert!(log.len() > 100);
+    let seqs: Vec<u64> = log.iter().map(|r| num(r, "seq") as u64).collect();
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "contiguous");
+    let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "MCAP finished on Ctrl-C"
+    );
+}
+
+#[test]
+fn a_killed_rig_leaves_a_log_complete_to_its_last_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut sim, port) = start_sim(&[]);
+    let mut mon = monitor(&port, dir.path(), "4");
+    std::thread::sleep(Duration::from_secs(2));
+    sim.kill().unwrap();
+    sim.wait().unwrap();
+    let status = wait(&mut mon, Duration::from_secs(20));
+    let out = mon.wait_with_output().unwrap();
+    let stderr =
+        String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
+    assert!(status.success(), "{stderr}");
+    assert!(
+        stderr.to_lowercase().contains("disconnected"),
+        "says so: {stderr}"
+    );
+    let log = read_csv(&dir.path().join("run.csv"));
+    assert!(log.len() > 100);
+    let seqs: Vec<u64> = log.iter().map(|r| num(r, "seq") as u64).collect();
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "contiguous up to the last frame"
+    );
+}
