@@ -73,31 +73,26 @@ impl<T: Real> Curve<T> {
 
     /// `y(x)`; the end values beyond the end knots; NaN for a NaN `x` or an
     /// empty curve. Never panics.
+    ///
+    /// A linear scan: curves have at most 17 knots, and walking the three
+    /// lists together needs no bounds checks (this is the step's hot path).
     pub fn eval(&self, x: T) -> T {
-        let (Some(&x0), Some(&xn)) = (self.knots.first(), self.knots.last()) else {
+        let mut knots = self.knots.iter().zip(self.values.iter().zip(&self.slopes));
+        let Some((&xa, (&ya, &ma))) = knots.next() else {
             return T::nan();
         };
-        if x <= x0 {
-            return self.values.first().copied().unwrap_or_else(T::nan);
+        if !(x > xa) {
+            // Either at or before the first knot, or NaN.
+            return if x <= xa { ya } else { T::nan() };
         }
-        if x >= xn {
-            return self.values.last().copied().unwrap_or_else(T::nan);
-        }
-        if !x.is_finite() {
-            return T::nan();
-        }
-        // x0 < x < xn, so 1 <= j <= n - 1 for ordered knots.
-        let j = self.knots.partition_point(|&k| k <= x);
-        match (
-            self.knots.get(j.wrapping_sub(1)..=j),
-            self.values.get(j.wrapping_sub(1)..=j),
-            self.slopes.get(j.wrapping_sub(1)..=j),
-        ) {
-            (Some([xa, xb]), Some([ya, yb]), Some([ma, mb])) => {
-                hermite(*xa, *xb, *ya, *yb, *ma, *mb, x)
+        let (mut xa, mut ya, mut ma) = (xa, ya, ma);
+        for (&xb, (&yb, &mb)) in knots {
+            if x < xb {
+                return hermite(xa, xb, ya, yb, ma, mb, x);
             }
-            _ => T::nan(),
+            (xa, ya, ma) = (xb, yb, mb);
         }
+        ya
     }
 
     /// The smallest and largest value over `[lo, hi]`, sampled at the knots

@@ -84,12 +84,20 @@ impl<T: Real> Geometry<T> {
             .fold(Vector4::zeros(), |w, (h, &f)| w + h * f)
     }
 
-    /// `K = H diag(k) Hᵀ` (eq. 8).
+    /// `K = H diag(k) Hᵀ` (eq. 8). Symmetric: the lower triangle is summed
+    /// and mirrored, which saves the step a third of this work.
     pub fn stiffness(&self, k: &[T]) -> Matrix4<T> {
-        self.rows
-            .iter()
-            .zip(k)
-            .fold(Matrix4::zeros(), |m, (h, &ki)| m + h * h.transpose() * ki)
+        let mut m = Matrix4::zeros();
+        for (h, &ki) in self.rows.iter().zip(k) {
+            let kh = h * ki;
+            for c in 0..4 {
+                for r in c..4 {
+                    m[(r, c)] += kh[r] * h[c];
+                }
+            }
+        }
+        m.fill_upper_triangle_with_lower_triangle();
+        m
     }
 
     /// `q = Hᵀ u` (eq. 2): each actuator's displacement along its axis.

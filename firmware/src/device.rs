@@ -116,6 +116,38 @@ pub struct Cycle {
     pub sent: bool,
 }
 
+impl Cycle {
+    /// The frame the host gets for this cycle, of `n` actuators.
+    pub fn frame(&self, n: usize, frames_dropped: u32) -> EstimateFrame {
+        let e = &self.estimate;
+        let take = |values: &[f32; MAX_ACTUATORS]| values.iter().take(n).copied().collect();
+        EstimateFrame {
+            seq: self.seq,
+            t_us: self.t_us,
+            volumes_ul: take(&self.reading.volumes_ul),
+            pressures_kpa: take(&self.reading.pressures_kpa),
+            contact: e.contact,
+            forces_mn: take(&e.forces_mn),
+            wrench: Wrench {
+                fx_mn: e.wrench.fx_mn,
+                fy_mn: e.wrench.fy_mn,
+                tx_nmm: e.wrench.tx_nmm,
+                ty_nmm: e.wrench.ty_nmm,
+            },
+            deflection: Deflection {
+                dx_mm: e.deflection.dx_mm,
+                dy_mm: e.deflection.dy_mm,
+                thx_rad: e.deflection.thx_rad,
+                thy_rad: e.deflection.thy_rad,
+            },
+            tip_mm: e.tip_mm,
+            alarm: self.alarm,
+            status: status_word(e.status, self.faults),
+            frames_dropped,
+        }
+    }
+}
+
 /// The rig's device loop over `N` sensors and pumps.
 pub struct Device<S, U, A, L, const N: usize> {
     sensors: [Sensor<S>; N],
@@ -358,40 +390,11 @@ where
             sent: false,
         };
         if self.streaming {
-            let frame = self.frame(&cycle, status);
+            let frame = cycle.frame(N, self.link.dropped());
             cycle.sent = self.link.send(&DeviceMessage::Estimate(frame));
         }
         self.seq = self.seq.wrapping_add(1);
         cycle
-    }
-
-    fn frame(&self, cycle: &Cycle, status: u32) -> EstimateFrame {
-        let e = &cycle.estimate;
-        let take = |values: &[f32; MAX_ACTUATORS]| values.iter().take(N).copied().collect();
-        EstimateFrame {
-            seq: cycle.seq,
-            t_us: cycle.t_us,
-            volumes_ul: take(&cycle.reading.volumes_ul),
-            pressures_kpa: take(&cycle.reading.pressures_kpa),
-            contact: e.contact,
-            forces_mn: take(&e.forces_mn),
-            wrench: Wrench {
-                fx_mn: e.wrench.fx_mn,
-                fy_mn: e.wrench.fy_mn,
-                tx_nmm: e.wrench.tx_nmm,
-                ty_nmm: e.wrench.ty_nmm,
-            },
-            deflection: Deflection {
-                dx_mm: e.deflection.dx_mm,
-                dy_mm: e.deflection.dy_mm,
-                thx_rad: e.deflection.thx_rad,
-                thy_rad: e.deflection.thy_rad,
-            },
-            tip_mm: e.tip_mm,
-            alarm: cycle.alarm,
-            status,
-            frames_dropped: self.link.dropped(),
-        }
     }
 
     fn handle(&mut self, message: HostMessage) {

@@ -26,28 +26,37 @@ pub fn header_columns(n: usize) -> Vec<String> {
 }
 
 /// Appends `x` with `decimals` places; nothing (an empty cell) if not finite.
+/// Rounds half away from zero through integers: one `itoa` per cell, and
+/// no library call for the rounding, on the hottest path of `estimate`.
 pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     if !x.is_finite() {
         return;
     }
-    let scale = 10u64.pow(decimals);
-    let scaled = (x * scale as f64).round();
+    let scaled = x * 10f64.powi(decimals as i32);
     if scaled.abs() >= 9.0e15 {
         out.extend_from_slice(format!("{x}").as_bytes());
         return;
     }
-    let v = scaled as i64;
-    if v < 0 {
+    let magnitude = (scaled.abs() + 0.5) as u64;
+    if scaled < 0.0 && magnitude > 0 {
         out.push(b'-');
     }
-    let a = v.unsigned_abs();
     let mut buf = itoa::Buffer::new();
-    out.extend_from_slice(buf.format(a / scale).as_bytes());
-    if decimals > 0 {
-        out.push(b'.');
-        let frac = buf.format(a % scale).as_bytes();
-        out.extend(std::iter::repeat_n(b'0', decimals as usize - frac.len()));
-        out.extend_from_slice(frac);
+    let digits = buf.format(magnitude).as_bytes();
+    let d = decimals as usize;
+    if d == 0 {
+        out.extend_from_slice(digits);
+        return;
+    }
+    // At least one digit before the point.
+    let pad = (d + 1).saturating_sub(digits.len());
+    let padded = std::iter::repeat_n(b'0', pad).chain(digits.iter().copied());
+    let total = pad + digits.len();
+    for (i, b) in padded.enumerate() {
+        if i == total - d {
+            out.push(b'.');
+        }
+        out.push(b);
     }
 }
 

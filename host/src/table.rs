@@ -97,13 +97,16 @@ impl Header {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Malformed;
 
-/// Parses a numeric cell; an empty cell is `None`.
-pub fn parse_cell(bytes: &[u8]) -> std::result::Result<Option<f64>, Malformed> {
+/// Parses a numeric cell (as `f32` straight from the decimal, where that is
+/// what is kept, to round once); an empty cell is `None`.
+pub fn parse_cell<T: fast_float2::FastFloat>(
+    bytes: &[u8],
+) -> std::result::Result<Option<T>, Malformed> {
     let trimmed = bytes.trim_ascii();
     if trimmed.is_empty() {
         return Ok(None);
     }
-    match fast_float2::parse::<f64, _>(trimmed) {
+    match fast_float2::parse::<T, _>(trimmed) {
         Ok(x) => Ok(Some(x)),
         Err(_) => Err(Malformed),
     }
@@ -176,7 +179,8 @@ impl Table {
             return Ok(None);
         };
         let bytes = record.get(field).unwrap_or_default();
-        parse_cell(bytes).map_err(|_| malformed(&self.path, *line, field, &self.header, bytes))
+        parse_cell::<f64>(bytes)
+            .map_err(|_| malformed(&self.path, *line, field, &self.header, bytes))
     }
 
     /// Like [`Table::cell`], but an empty cell is an error.

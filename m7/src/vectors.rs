@@ -4,7 +4,7 @@
 
 use estimator_core::{Calibration, CalibrationError, Estimate, MAX_ACTUATORS, Reading, Real};
 use heapless::{String, Vec};
-use protocol::{Deflection, DeviceMessage, EstimateFrame, MAX_DEVICE_FRAME_LEN, Wrench};
+use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
 use serde::{Deserialize, Serialize};
 
 /// Bytes of a vector's label.
@@ -121,31 +121,16 @@ impl<T: Real> Outcome<T> {
 }
 
 /// The estimate frame of cycle `seq` (5 ms apart) for `n` actuators: what
-/// the device loop sends for one step.
+/// the device loop sends for one step (the firmware's own frame builder).
 pub fn frame(seq: u32, reading: &Reading<f32>, e: &Estimate<f32>, n: usize) -> DeviceMessage {
-    let first = |x: &[f32; MAX_ACTUATORS]| x.iter().take(n).copied().collect();
-    DeviceMessage::Estimate(EstimateFrame {
+    let cycle = firmware::Cycle {
         seq,
         t_us: u64::from(seq) * 5_000,
-        volumes_ul: first(&reading.volumes_ul),
-        pressures_kpa: first(&reading.pressures_kpa),
-        contact: e.contact,
-        forces_mn: first(&e.forces_mn),
-        wrench: Wrench {
-            fx_mn: e.wrench.fx_mn,
-            fy_mn: e.wrench.fy_mn,
-            tx_nmm: e.wrench.tx_nmm,
-            ty_nmm: e.wrench.ty_nmm,
-        },
-        deflection: Deflection {
-            dx_mm: e.deflection.dx_mm,
-            dy_mm: e.deflection.dy_mm,
-            thx_rad: e.deflection.thx_rad,
-            thy_rad: e.deflection.thy_rad,
-        },
-        tip_mm: e.tip_mm,
+        reading: *reading,
+        estimate: *e,
+        faults: firmware::fault::Fault::empty(),
         alarm: e.alarm,
-        status: u32::from(e.status.bits()),
-        frames_dropped: 0,
-    })
+        sent: false,
+    };
+    DeviceMessage::Estimate(cycle.frame(n, 0))
 }

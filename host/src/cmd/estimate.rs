@@ -13,7 +13,7 @@ use crate::{
     error::{Error, Result},
     estimates,
     progress::Progress,
-    table::{Header, csv_error, malformed, parse_cell, read_input, split_header},
+    table::{Header, malformed, parse_cell, read_input, split_header},
 };
 
 /// How ambient pressure is found.
@@ -65,25 +65,47 @@ impl Columns {
     }
 }
 
-/// Parses one row; `line` is only for errors.
+/// Where each cell of a data line ends (the comma after it, or the line's
+/// end). Trial files are plain numbers (INTERFACES.md §3: no units, nothing
+/// to quote), so cutting at commas is exact and several times cheaper than
+/// a general CSV reader; a quoted cell reads as a malformed number and is
+/// reported as one.
+fn cut(line: &[u8], ends: &mut Vec<usize>) {
+    ends.clear();
+    ends.extend(memchr::memchr_iter(b',', line));
+    ends.push(line.len());
+}
+
+/// Parses one row cut by [`cut`]; `line` is only for errors.
 fn parse_row(
-    record: &csv::ByteRecord,
+    bytes: &[u8],
+    ends: &[usize],
     cols: &Columns,
     header: &Header,
     path: &Path,
     line: u64,
 ) -> Result<Reading<f32>> {
-    if record.len() != cols.width {
+    if ends.len() != cols.width {
         let message = format!(
             "row has {} fields, the header has {}",
-            record.len(),
+            ends.len(),
             cols.width
         );
         return Err(Error::input(path, Some(line), None, message));
     }
-    let cell = |field: usize| {
-        let bytes = record.get(field).unwrap_or_default();
-        parse_cell(bytes).map_err(|_| malformed(path, line, field, header, bytes))
+    let field = |i: usize| {
+        let start = if i == 0 {
+            0
+        } else {
+            ends.get(i - 1).map_or(0, |e| e + 1)
+        };
+        bytes
+            .get(start..ends.get(i).copied().unwrap_or(start))
+            .unwrap_or_default()
+    };
+    let cell = |i: usize| {
+        let text = field(i);
+        parse_cell::<f32>(text).map_err(|_| malformed(path, line, i, header, text))
     };
     if cell(cols.t)?.is_none() {
         let message = "empty cell in column 't_s'";
@@ -96,17 +118,23 @@ fn parse_row(
     }
     let mut reading = Reading::default();
     for i in 0..cols.n {
-        reading.volumes_ul[i] = cell(cols.v[i])?.map_or(f32::NAN, |x| x as f32);
-        reading.pressures_kpa[i] = cell(cols.p[i])?.map_or(f32::NAN, |x| x as f32);
+        reading.volumes_ul[i] = cell(cols.v[i])?.unwrap_or(f32::NAN);
+        reading.pressures_kpa[i] = cell(cols.p[i])?.unwrap_or(f32::NAN);
     }
     Ok(reading)
 }
 
-fn chunk_reader(bytes: &[u8]) -> csv::Reader<&[u8]> {
-    csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .from_reader(bytes)
+/// The data lines of `chunk` with their 1-based line numbers within it,
+/// without line endings; blank lines are skipped.
+fn lines(chunk: &[u8]) -> impl Iterator<Item = (u64, &[u8])> {
+    let ends = memchr::memchr_iter(b'\n', chunk).chain(std::iter::once(chunk.len()));
+    let mut start = 0;
+    ends.enumerate().filter_map(move |(k, end)| {
+        let line = chunk.get(start..end).unwrap_or_default();
+        start = end + 1;
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        (!line.trim_ascii().is_empty()).then_some((k as u64 + 1, line))
+    })
 }
 
 /// Runs `estimate`.
@@ -151,14 +179,10 @@ pub fn run(
     let mut summary = Summary::default();
     if zero == Zero::Auto {
         let mut zeroing = AmbientZeroing::default();
-        let mut reader = chunk_reader(body);
-        let mut record = csv::ByteRecord::new();
-        while reader
-            .read_byte_record(&mut record)
-            .map_err(|e| csv_error(input, &e))?
-        {
-            let line = 1 + record.position().map_or(0, |p| p.line());
-            let reading = parse_row(&record, &cols, &header, input, line)?;
+        let mut ends = Vec::new();
+        for (k, line) in lines(body) {
+            cut(line, &mut ends);
+            let reading = parse_row(line, &ends, &cols, &header, input, 1 + k)?;
             if !zeroing.push(estimator.calibration(), &reading) {
                 break;
             }
@@ -170,34 +194,41 @@ pub fn run(
 
     let chunks = split_lines(body, (body.len() / 64).max(1 << 18));
     let progress = Progress::new("estimate", chunks.len() as u64);
-    let results: Vec<Result<(Vec<u8>, Summary)>> = chunks
-        .par_iter()
-        .map(|&(offset, chunk)| {
-            let out = estimate_chunk(chunk, &estimator, &settings, &cols, &header, input);
-            progress.inc();
-            out.map_err(|e| relocate(e, &data, head.len() + 1 + offset))
-        })
-        .collect();
-    progress.finish();
-
-    let file = std::fs::File::create(output).map_err(|e| Error::io(output, e))?;
-    let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
-    let mut line = header.names().get(cols.t).cloned().unwrap_or_default();
+    let mut header_line = header.names().get(cols.t).cloned().unwrap_or_default();
     for c in estimates::header_columns(cols.n) {
-        line.push(',');
-        line.push_str(&c);
+        header_line.push(',');
+        header_line.push_str(&c);
     }
-    line.push('\n');
-    let write_err = |e| Error::io(output, e);
-    out.write_all(line.as_bytes()).map_err(write_err)?;
-    for result in results {
-        let (bytes, s) = result?;
-        out.write_all(&bytes).map_err(write_err)?;
-        summary.rows += s.rows;
-        summary.faults += s.faults;
-        summary.alarms += s.alarms;
-    }
-    out.flush().map_err(write_err)?;
+    header_line.push('\n');
+    // Written beside the output and renamed at the end: bad input found
+    // half-way leaves no half-written file, and an earlier one stands.
+    let dir = output.parent().filter(|d| !d.as_os_str().is_empty());
+    let tmp = tempfile::NamedTempFile::new_in(dir.unwrap_or(Path::new(".")))
+        .map_err(|e| Error::io(output, e))?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let totals = std::thread::scope(|scope| {
+        // The writer puts chunks out in order while later ones are estimated.
+        let writer = scope.spawn(|| write_in_order(tmp.as_file(), &header_line, rx, output));
+        chunks
+            .par_iter()
+            .enumerate()
+            .for_each_with(tx, |tx, (i, &(offset, chunk))| {
+                let out = estimate_chunk(chunk, &estimator, &settings, &cols, &header, input)
+                    .map_err(|e| relocate(e, &data, head.len() + 1 + offset));
+                progress.inc();
+                // A writer that stopped at an error needs no more chunks.
+                let _ = tx.send((i, out));
+            });
+        writer
+            .join()
+            .unwrap_or_else(|_| Err(Error::Device("the output writer stopped".into())))
+    })?;
+    progress.finish();
+    tmp.persist(output)
+        .map_err(|e| Error::io(output, e.error))?;
+    summary.rows = totals.rows;
+    summary.faults = totals.faults;
+    summary.alarms = totals.alarms;
     eprintln!(
         "estimate: {} rows, {} faults, {} alarms, {} rows zeroed, {:.2} s",
         summary.rows,
@@ -207,6 +238,38 @@ pub fn run(
         started.elapsed().as_secs_f64()
     );
     Ok(summary)
+}
+
+/// One chunk's estimates file rows, and their totals.
+type Chunk = (Vec<u8>, Summary);
+
+/// Writes the header, then each chunk's rows as its turn comes, holding
+/// back those that finish early; returns the rows' totals.
+fn write_in_order(
+    file: &std::fs::File,
+    header_line: &str,
+    chunks: std::sync::mpsc::Receiver<(usize, Result<Chunk>)>,
+    output: &Path,
+) -> Result<Summary> {
+    let write_err = |e| Error::io(output, e);
+    let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
+    out.write_all(header_line.as_bytes()).map_err(write_err)?;
+    let mut waiting = std::collections::BTreeMap::new();
+    let mut next = 0;
+    let mut totals = Summary::default();
+    for (i, chunk) in chunks {
+        waiting.insert(i, chunk);
+        while let Some(chunk) = waiting.remove(&next) {
+            let (bytes, s) = chunk?;
+            out.write_all(&bytes).map_err(write_err)?;
+            totals.rows += s.rows;
+            totals.faults += s.faults;
+            totals.alarms += s.alarms;
+            next += 1;
+        }
+    }
+    out.flush().map_err(write_err)?;
+    Ok(totals)
 }
 
 /// Cuts `body` into pieces of about `target` bytes that end at line ends,
@@ -256,31 +319,22 @@ fn estimate_chunk(
     cols: &Columns,
     header: &Header,
     path: &Path,
-) -> Result<(Vec<u8>, Summary)> {
+) -> Result<Chunk> {
     let mut out = Vec::with_capacity(chunk.len() * 3);
     let mut summary = Summary::default();
-    let mut reader = chunk_reader(chunk);
-    let mut record = csv::ByteRecord::new();
-    loop {
-        let more = reader.read_byte_record(&mut record);
-        // Lines within the chunk are 1-based; `relocate` adds what precedes it.
-        let line = record.position().map_or(0, |p| p.line());
-        match more {
-            Ok(true) => {}
-            Ok(false) => break,
-            Err(e) => {
-                let line = e.position().map(|p| p.line());
-                return Err(Error::input(
-                    path,
-                    line,
-                    None,
-                    format!("not valid CSV: {e}"),
-                ));
-            }
-        }
-        let reading = parse_row(&record, cols, header, path, line)?;
+    let mut ends = Vec::with_capacity(cols.width);
+    // Lines within the chunk are 1-based; `relocate` adds what precedes it.
+    for (line, bytes) in lines(chunk) {
+        cut(bytes, &mut ends);
+        let reading = parse_row(bytes, &ends, cols, header, path, line)?;
         let e = estimator.step(settings, &reading);
-        out.extend_from_slice(record.get(cols.t).unwrap_or_default().trim_ascii());
+        let t_end = ends.get(cols.t).copied().unwrap_or(0);
+        let t_start = if cols.t == 0 {
+            0
+        } else {
+            ends.get(cols.t - 1).map_or(0, |e| e + 1)
+        };
+        out.extend_from_slice(bytes.get(t_start..t_end).unwrap_or_default().trim_ascii());
         estimates::push_row(&mut out, &estimates::Row::of_estimate(&e, cols.n));
         out.push(b'\n');
         summary.rows += 1;
