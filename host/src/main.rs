@@ -89,18 +89,8 @@ enum Command {
         /// Serial port or pseudo-terminal; default: the Teensy, found by USB id 16C0:0483.
         #[arg(long, value_name = "PATH")]
         port: Option<String>,
-        /// Record the estimates CSV (with seq and raw volumes and pressures; t_s = device time).
-        #[arg(long, value_name = "FILE")]
-        log: Option<PathBuf>,
-        /// Record every message in an MCAP file (Foxglove, ROS 2 tools).
-        #[arg(long, value_name = "FILE")]
-        mcap: Option<PathBuf>,
-        /// Print one status line a second instead of the dashboard.
-        #[arg(long)]
-        headless: bool,
-        /// Stop after S seconds.
-        #[arg(long, value_name = "S", value_parser = seconds)]
-        duration: Option<Duration>,
+        #[command(flatten)]
+        watch: WatchArgs,
         /// Baud rate (the Teensy's USB serial ignores it).
         #[arg(long, value_name = "B", default_value_t = 115_200)]
         baud: u32,
@@ -135,18 +125,8 @@ enum Command {
     Demo {
         #[command(flatten)]
         rig: RigArgs,
-        /// Record the estimates CSV.
-        #[arg(long, value_name = "FILE")]
-        log: Option<PathBuf>,
-        /// Record an MCAP file.
-        #[arg(long, value_name = "FILE")]
-        mcap: Option<PathBuf>,
-        /// Status lines instead of the dashboard.
-        #[arg(long)]
-        headless: bool,
-        /// Stop after S seconds; default: until q or Ctrl-C.
-        #[arg(long, value_name = "S", value_parser = seconds)]
-        duration: Option<Duration>,
+        #[command(flatten)]
+        watch: WatchArgs,
     },
     /// Plot estimates (against a trial's reference) over time, alarms shaded, as PNG.
     Plot {
@@ -163,6 +143,36 @@ enum Command {
         #[arg(long, value_name = "WxH", value_parser = pixels)]
         size: Option<(u32, u32)>,
     },
+}
+
+/// What the monitor shows and records.
+#[derive(clap::Args)]
+struct WatchArgs {
+    /// Record the estimates CSV (with seq and raw volumes and pressures; t_s = device time).
+    #[arg(long, value_name = "FILE")]
+    log: Option<PathBuf>,
+    /// Record every message in an MCAP file (Foxglove, ROS 2 tools).
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
+    /// Print one status line a second instead of the dashboard.
+    #[arg(long)]
+    headless: bool,
+    /// Stop after S seconds; default: until q, Esc or Ctrl-C.
+    #[arg(long, value_name = "S", value_parser = seconds)]
+    duration: Option<Duration>,
+}
+
+impl WatchArgs {
+    fn options(self, port: Option<String>, baud: u32) -> monitor::Options {
+        monitor::Options {
+            port,
+            log: self.log,
+            mcap: self.mcap,
+            headless: self.headless,
+            duration: self.duration,
+            baud,
+        }
+    }
 }
 
 /// The virtual rig's robot and what it does.
@@ -304,21 +314,7 @@ fn run(cli: Cli) -> Result<()> {
         }
 
         // At the rig.
-        Command::Monitor {
-            port,
-            log,
-            mcap,
-            headless,
-            duration,
-            baud,
-        } => monitor::run(&monitor::Options {
-            port,
-            log,
-            mcap,
-            headless,
-            duration,
-            baud,
-        }),
+        Command::Monitor { port, watch, baud } => monitor::run(&watch.options(port, baud)),
         Command::Calibration {
             command:
                 CalibrationCommand::Upload {
@@ -335,23 +331,10 @@ fn run(cli: Cli) -> Result<()> {
             duration,
             truth,
         } => sim::run(&rig.options(duration, truth)?),
-        Command::Demo {
-            rig,
-            log,
-            mcap,
-            headless,
-            duration,
-        } => demo::run(
-            rig.options(None, None)?,
-            monitor::Options {
-                port: None,
-                log,
-                mcap,
-                headless,
-                duration,
-                baud: 115_200,
-            },
-        ),
+        // The demo's monitor gets the rig's pty; the baud is ignored there.
+        Command::Demo { rig, watch } => {
+            demo::run(rig.options(None, None)?, watch.options(None, 115_200))
+        }
         Command::Plot {
             estimates,
             reference,

@@ -191,6 +191,17 @@ fn truncated_calibration() {
     bad_calibration(|t| t[..t.len() / 2].to_string(), "not a valid calibration");
 }
 
+/// Makes actuator 3's transmission negative at its first knot.
+fn negate_third_transmission(t: &str) -> String {
+    let start = t
+        .match_indices("[actuator.transmission_mn_per_kpa]")
+        .nth(2)
+        .unwrap()
+        .0;
+    let values = start + t[start..].find("values = [").unwrap() + "values = [".len();
+    format!("{}-{}", &t[..values], &t[values..])
+}
+
 #[test]
 fn invalid_calibration_names_the_actuator_and_its_line() {
     // Make actuator 3's transmission negative: the file's 3rd [[actuator]].
@@ -204,31 +215,12 @@ fn invalid_calibration_names_the_actuator_and_its_line() {
             + 1
     };
     bad_calibration(
-        |t| {
-            let start = t
-                .match_indices("[actuator.transmission_mn_per_kpa]")
-                .nth(2)
-                .unwrap()
-                .0;
-            let values = start + t[start..].find("values = [").unwrap() + "values = [".len();
-            format!("{}-{}", &t[..values], &t[values..])
-        },
+        negate_third_transmission,
         "invalid calibration: actuator 3: transmission_mn_per_kpa must be > 0",
     );
     let good = std::fs::read_to_string(sample("calibration.toml")).unwrap();
     let expected = format!("cal.toml:{}:1:", line_of_third(&good));
-    bad_calibration(
-        |t| {
-            let start = t
-                .match_indices("[actuator.transmission_mn_per_kpa]")
-                .nth(2)
-                .unwrap()
-                .0;
-            let values = start + t[start..].find("values = [").unwrap() + "values = [".len();
-            format!("{}-{}", &t[..values], &t[values..])
-        },
-        &expected,
-    );
+    bad_calibration(negate_third_transmission, &expected);
 }
 
 #[test]
