@@ -35,21 +35,26 @@ impl<T: Real> Default for AmbientZeroing<T> {
 impl<T: Real> AmbientZeroing<T> {
     /// Takes the next sample; returns whether the recording is still in its
     /// leading zero-volume block. Once a volume rises, later samples are
-    /// ignored. A missing volume ends the block (it cannot be shown zero);
-    /// a missing pressure only skips that sensor.
+    /// ignored. A sample with a volume missing says nothing either way and
+    /// is skipped (the device knows its pumps' positions only a few cycles
+    /// after start); a missing pressure only skips that sensor.
     pub fn push(&mut self, calibration: &Calibration<T>, reading: &Reading<T>) -> bool {
         if !self.leading {
             return false;
         }
         let frac = T::of(ZERO_VOLUME_FRACTION);
-        let at_zero = calibration
-            .actuators
-            .iter()
-            .zip(&reading.volumes_ul)
-            .all(|(a, &v)| v.is_finite() && v.abs() < frac * a.max_volume_ul);
-        if !at_zero {
-            self.leading = false;
-            return false;
+        let volumes = calibration.actuators.iter().zip(&reading.volumes_ul);
+        let mut known = true;
+        for (a, &v) in volumes {
+            if !v.is_finite() {
+                known = false;
+            } else if !(v.abs() < frac * a.max_volume_ul) {
+                self.leading = false;
+                return false;
+            }
+        }
+        if !known {
+            return true;
         }
         let [pmin, pmax] = calibration.sensor_range_kpa;
         let sensors = reading

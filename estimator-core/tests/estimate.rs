@@ -312,6 +312,11 @@ fn zeroing_takes_the_leading_zero_volume_mean() {
         r.pressures_kpa[2] = if k == 3 { f64::NAN } else { r.pressures_kpa[2] };
         assert!(z.push(&cal, &r));
     }
+    // A volume not known yet says nothing: skipped, the block goes on.
+    let mut unknown = r;
+    unknown.volumes_ul[1] = f64::NAN;
+    unknown.pressures_kpa[0] = 150.0;
+    assert!(z.push(&cal, &unknown));
     r.volumes_ul[0] = 100.0;
     assert!(!z.push(&cal, &r), "a rising volume ends the block");
     r.volumes_ul[0] = 0.0;

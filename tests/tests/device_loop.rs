@@ -160,6 +160,26 @@ fn estimates_follow_the_robots_true_forces_and_deflection() {
 }
 
 #[test]
+fn the_device_zeroes_a_change_of_weather_at_start() {
+    // Every sensor reads 2 kPa above calibration: about 100 mN of phantom
+    // force per actuator unless the device takes ambient while at rest.
+    let mut rig = rig(Script { offset_kpa: 2.0, ..Script::default() });
+    let (_host, mut port) = MemoryPort::pair(1 << 20);
+    let cycles = rig.run(6_000_000, STEP_US, &mut port);
+    let (mut force, mut n) = (0.0, 0.0);
+    for c in cycles.iter().filter(|c| c.t_us > 3_500_000) {
+        let t = rig.truth(c.t_us);
+        for i in 0..6 {
+            force += (f64::from(c.estimate.forces_mn[i]) - t.forces_mn[i]).abs();
+        }
+        n += 6.0;
+    }
+    let force = force / n;
+    println!("with a 2 kPa offset, zeroed at start: force MAE {force:.2} mN");
+    assert!(force < 8.0, "{force}");
+}
+
+#[test]
 fn the_alarm_follows_the_tip_within_one_cycle_without_chatter() {
     let mut rig = rig(Script {
         rotation_deg: 6.0,
