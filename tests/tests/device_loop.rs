@@ -163,7 +163,10 @@ fn estimates_follow_the_robots_true_forces_and_deflection() {
 fn the_device_zeroes_a_change_of_weather_at_start() {
     // Every sensor reads 2 kPa above calibration: about 100 mN of phantom
     // force per actuator unless the device takes ambient while at rest.
-    let mut rig = rig(Script { offset_kpa: 2.0, ..Script::default() });
+    let mut rig = rig(Script {
+        offset_kpa: 2.0,
+        ..Script::default()
+    });
     let (_host, mut port) = MemoryPort::pair(1 << 20);
     let cycles = rig.run(6_000_000, STEP_US, &mut port);
     let (mut force, mut n) = (0.0, 0.0);
