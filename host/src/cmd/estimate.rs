@@ -76,6 +76,17 @@ fn cut(line: &[u8], ends: &mut Vec<usize>) {
     ends.push(line.len());
 }
 
+/// Cell `i` of a line cut by [`cut`].
+fn field<'a>(bytes: &'a [u8], ends: &[usize], i: usize) -> &'a [u8] {
+    let start = match i.checked_sub(1) {
+        Some(before) => ends.get(before).map_or(0, |e| e + 1),
+        None => 0,
+    };
+    bytes
+        .get(start..ends.get(i).copied().unwrap_or(start))
+        .unwrap_or_default()
+}
+
 /// Parses one row cut by [`cut`]; `line` is only for errors.
 fn parse_row(
     bytes: &[u8],
@@ -93,18 +104,8 @@ fn parse_row(
         );
         return Err(Error::input(path, Some(line), None, message));
     }
-    let field = |i: usize| {
-        let start = if i == 0 {
-            0
-        } else {
-            ends.get(i - 1).map_or(0, |e| e + 1)
-        };
-        bytes
-            .get(start..ends.get(i).copied().unwrap_or(start))
-            .unwrap_or_default()
-    };
     let cell = |i: usize| {
-        let text = field(i);
+        let text = field(bytes, ends, i);
         parse_cell::<f32>(text).map_err(|_| malformed(path, line, i, header, text))
     };
     if cell(cols.t)?.is_none() {
@@ -328,13 +329,7 @@ fn estimate_chunk(
         cut(bytes, &mut ends);
         let reading = parse_row(bytes, &ends, cols, header, path, line)?;
         let e = estimator.step(settings, &reading);
-        let t_end = ends.get(cols.t).copied().unwrap_or(0);
-        let t_start = if cols.t == 0 {
-            0
-        } else {
-            ends.get(cols.t - 1).map_or(0, |e| e + 1)
-        };
-        out.extend_from_slice(bytes.get(t_start..t_end).unwrap_or_default().trim_ascii());
+        out.extend_from_slice(field(bytes, &ends, cols.t).trim_ascii());
         estimates::push_row(&mut out, &estimates::Row::of_estimate(&e, cols.n));
         out.push(b'\n');
         summary.rows += 1;
