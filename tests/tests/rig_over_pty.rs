@@ -1,7 +1,8 @@
 //! The virtual rig and the monitor, as two processes over a real
 //! pseudo-terminal (issue 4): nothing sent is lost from the log, the
 //! estimates match the rig's ground truth, the MCAP file reads back, and
-//! Ctrl-C or a killed rig leave complete files.
+//! Ctrl-C or a killed rig leave complete files, and a monitor never
+//! follows a pty's number to the next rig.
 
 use std::{
     collections::{BTreeMap, BTreeSet},
@@ -194,11 +195,19 @@ fn ctrl_c_leaves_complete_files() {
 fn a_killed_rig_leaves_a_log_complete_to_its_last_frame() {
     let dir = tempfile::tempdir().unwrap();
     let (mut sim, port) = start_sim(&[]);
-    let mut mon = monitor(&port, dir.path(), "4");
+    let mut mon = monitor(&port, dir.path(), "60");
     std::thread::sleep(Duration::from_secs(2));
     sim.kill().unwrap();
     sim.wait().unwrap();
-    let status = wait(&mut mon, Duration::from_secs(20));
+    // A second rig, started once the monitor has let go of the first's
+    // terminal, usually gets the same number: the monitor must stop rather
+    // than read it as its own (its frames would break the log's sequence).
+    std::thread::sleep(Duration::from_millis(300));
+    let (mut next, next_port) = start_sim(&[]);
+    let status = wait(&mut mon, Duration::from_secs(10));
+    next.kill().unwrap();
+    next.wait().unwrap();
+    println!("killed rig at {port}, next rig at {next_port}");
     let out = mon.wait_with_output().unwrap();
     let stderr =
         String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);

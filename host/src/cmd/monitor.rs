@@ -77,6 +77,7 @@ pub fn run(options: &Options) -> Result<()> {
         target,
         baud: options.baud,
         port: None,
+        reopen: !link::is_pseudo_terminal(&path),
         path: path.clone(),
         hello_asked: None,
         last_attempt: started,
@@ -275,6 +276,9 @@ struct Monitor {
     baud: u32,
     port: Option<Box<dyn SerialPort>>,
     path: String,
+    /// Whether a lost port is looked for again: not a pseudo-terminal's
+    /// (see [`link::is_pseudo_terminal`]); the run ends with it.
+    reopen: bool,
     /// When `Hello` was last asked for, until the device answers.
     hello_asked: Option<Instant>,
     last_attempt: Instant,
@@ -301,6 +305,7 @@ impl Monitor {
                 Some(Ok(n)) => self.received(&buf[..n], recorder, screen)?,
                 Some(Err(e)) if is_quiet(&e) => {}
                 Some(Err(e)) => self.disconnected(e.to_string(), screen),
+                None if !self.reopen => return Ok(()),
                 None => {
                     wait = IDLE;
                     self.reconnect(screen);
@@ -389,11 +394,12 @@ impl Monitor {
         self.session.cut(Instant::now());
         self.session.state.connection = Some(Connection::Disconnected(self.path.clone()));
         self.last_attempt = Instant::now();
-        screen.notice(format!(
-            "disconnected from {} ({why}); retrying every {} s",
-            self.path,
-            RETRY_EVERY.as_secs_f64()
-        ));
+        let next = if self.reopen {
+            format!("retrying every {} s", RETRY_EVERY.as_secs_f64())
+        } else {
+            "a pseudo-terminal is not reopened; stopping".to_string()
+        };
+        screen.notice(format!("disconnected from {} ({why}); {next}", self.path));
     }
 
     fn reconnect(&mut self, screen: &mut Screen) {

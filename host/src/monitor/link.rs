@@ -80,6 +80,22 @@ pub fn find_usb_tty(class: &Path, (vid, pid): (u16, u16)) -> Option<PathBuf> {
     })
 }
 
+/// Whether `path` itself (not a link to it) is a pseudo-terminal's slave,
+/// `/dev/pts/N`. Such a port is never reopened once lost: the rig that made
+/// it has closed it for good, and its number goes to the next terminal
+/// opened — another rig, or someone's shell, which a reopen would switch to
+/// raw mode. A link is a name someone keeps pointing at the device (udev's
+/// `/dev/serial/by-id/…`), so it is followed again on every reconnection.
+pub fn is_pseudo_terminal(path: &str) -> bool {
+    use std::os::unix::fs::{FileTypeExt, MetadataExt};
+    /// Linux's majors of Unix 98 pty slaves (`UNIX98_PTY_SLAVE_MAJOR` and on).
+    const PTY_SLAVE_MAJORS: std::ops::RangeInclusive<u64> = 136..=143;
+    std::fs::symlink_metadata(path).is_ok_and(|m| {
+        m.file_type().is_char_device()
+            && PTY_SLAVE_MAJORS.contains(&nix::sys::stat::major(m.rdev()))
+    })
+}
+
 /// Opens `path` raw at `baud` (which USB CDC and ptys ignore).
 pub fn open(path: &str, baud: u32) -> Result<Box<dyn SerialPort>> {
     serialport::new(path, baud)
@@ -118,6 +134,19 @@ pub fn check_version(device_version: u16) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tells_a_pseudo_terminal_from_a_stable_port_name() {
+        let pty = crate::pty::PtyPort::open().unwrap();
+        let path = pty.path().display().to_string();
+        assert!(is_pseudo_terminal(&path), "{path}");
+        let dir = tempfile::tempdir().unwrap();
+        let link = dir.path().join("rig");
+        std::os::unix::fs::symlink(pty.path(), &link).unwrap();
+        assert!(!is_pseudo_terminal(link.to_str().unwrap()));
+        assert!(!is_pseudo_terminal("/dev/null"));
+        assert!(!is_pseudo_terminal("/dev/ttyACM-not-there"));
+    }
 
     /// A sysfs tree as Linux lays it out: a USB device with its ids, a CDC
     /// interface under it, and the tty class linking to the interface.

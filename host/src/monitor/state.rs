@@ -247,6 +247,9 @@ impl MonitorState {
         if self.reconnects > 0 {
             line += &format!(", {} reconnections", self.reconnects);
         }
+        if let Some(Connection::Disconnected(port)) = &self.connection {
+            line += &format!(", disconnected from {port} at the end");
+        }
         line + &format!(", {seconds:.1} s")
     }
 }

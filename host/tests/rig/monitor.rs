@@ -116,8 +116,14 @@ fn a_killed_device_leaves_a_whole_log_and_the_monitor_goes_on() {
     let dir = tempfile::tempdir().expect("tempdir");
     let csv = dir.path().join("run.csv");
     let csv_s = csv.display().to_string();
+    // A stable name, as a Teensy's port is: a bare pty is never reopened.
+    let port = dir.path().join("teensy");
+    std::os::unix::fs::symlink(&device.path, &port).expect("symlink");
     // No --headless: with stdout not a terminal it prints status lines anyway.
-    let child = monitor(&device.path, &["--duration", "3", "--log", &csv_s]);
+    let child = monitor(
+        &port.display().to_string(),
+        &["--duration", "3", "--log", &csv_s],
+    );
     device.wait_for_stream_start();
     let cut = frame(&DeviceMessage::Estimate(estimate(50)));
     device.send([estimates(0..50), cut[..40].to_vec()].concat());
