@@ -6,7 +6,7 @@
 
 use std::{
     collections::{BTreeMap, BTreeSet},
-    io::{BufRead, BufReader},
+    io::{BufRead, BufReader, Read},
     path::Path,
     process::{Child, Command, Stdio},
     time::{Duration, Instant},
@@ -15,19 +15,47 @@ use std::{
 use nix::{sys::signal, unistd::Pid};
 use system_tests::{otosense_bin, sample};
 
-/// Starts `otosense sim`; returns it and the pty path from its first line.
-fn start_sim(extra: &[&str]) -> (Child, String) {
-    let mut sim = Command::new(otosense_bin())
-        .args([
-            "sim",
-            "--calibration",
-            sample("calibration.toml").to_str().unwrap(),
-        ])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start sim");
+/// A child process that is killed if the test ends early, so that a failed
+/// assertion leaves no rig running to load the tests after it.
+struct Running(Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl std::ops::Deref for Running {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Running {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+/// Starts `otosense sim` writing its ground truth to `truth`; returns it and
+/// the pty path from its first line.
+fn start_sim(truth: &Path) -> (Running, String) {
+    let mut sim = Running(
+        Command::new(otosense_bin())
+            .args([
+                "sim",
+                "--calibration",
+                sample("calibration.toml").to_str().unwrap(),
+            ])
+            .arg("--truth")
+            .arg(truth)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start sim"),
+    );
     let mut line = String::new();
     BufReader::new(sim.stdout.take().unwrap())
         .read_line(&mut line)
@@ -37,24 +65,38 @@ fn start_sim(extra: &[&str]) -> (Child, String) {
     (sim, path)
 }
 
-fn monitor(port: &str, dir: &Path, duration_s: &str) -> Child {
-    Command::new(otosense_bin())
-        .args([
-            "monitor",
-            "--port",
-            port,
-            "--headless",
-            "--duration",
-            duration_s,
-        ])
-        .arg("--log")
-        .arg(dir.join("run.csv"))
-        .arg("--mcap")
-        .arg(dir.join("run.mcap"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start monitor")
+fn monitor(port: &str, dir: &Path, duration_s: &str) -> Running {
+    Running(
+        Command::new(otosense_bin())
+            .args([
+                "monitor",
+                "--port",
+                port,
+                "--headless",
+                "--duration",
+                duration_s,
+            ])
+            .arg("--log")
+            .arg(dir.join("run.csv"))
+            .arg("--mcap")
+            .arg(dir.join("run.mcap"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start monitor"),
+    )
+}
+
+/// What an ended child wrote, stderr then stdout.
+fn output(child: &mut Child) -> String {
+    let mut text = String::new();
+    if let Some(mut pipe) = child.stderr.take() {
+        let _ = pipe.read_to_string(&mut text);
+    }
+    if let Some(mut pipe) = child.stdout.take() {
+        let _ = pipe.read_to_string(&mut text);
+    }
+    text
 }
 
 fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
@@ -94,27 +136,25 @@ fn num(row: &BTreeMap<String, String>, key: &str) -> f64 {
     row[key].parse().unwrap_or(f64::NAN)
 }
 
-#[test]
-fn every_frame_sent_is_logged_and_matches_the_truth() {
-    let dir = tempfile::tempdir().unwrap();
-    let truth_path = dir.path().join("truth.csv");
-    let (mut sim, port) = start_sim(&["--truth", truth_path.to_str().unwrap()]);
-    let mut mon = monitor(&port, dir.path(), "5");
-    let status = wait(&mut mon, Duration::from_secs(30));
-    interrupt(&sim);
-    wait(&mut sim, Duration::from_secs(10));
-    let out = mon.wait_with_output().unwrap();
-    assert!(status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-
-    let log = read_csv(&dir.path().join("run.csv"));
-    let truth: BTreeMap<u64, BTreeMap<String, String>> = read_csv(&truth_path)
+/// The rig's truth log by sequence number: one row per frame it sent.
+fn read_truth(path: &Path) -> BTreeMap<u64, BTreeMap<String, String>> {
+    read_csv(path)
         .into_iter()
         .map(|r| (num(&r, "seq") as u64, r))
-        .collect();
+        .collect()
+}
+
+/// Every frame the rig sent, up to the last one logged, is in the log, once.
+/// Frames the device dropped (its link full, on a loaded machine) were never
+/// sent, so they are neither in the truth nor missed. Returns the log's
+/// sequence numbers.
+fn assert_every_sent_frame_logged(
+    log: &[BTreeMap<String, String>],
+    truth: &BTreeMap<u64, BTreeMap<String, String>>,
+) -> BTreeSet<u64> {
     let logged: BTreeSet<u64> = log.iter().map(|r| num(r, "seq") as u64).collect();
-    assert!(log.len() > 700, "{} frames in 5 s", log.len());
-    // Every frame the rig sent up to the last one logged is in the log.
-    let last = *logged.iter().max().unwrap();
+    assert_eq!(logged.len(), log.len(), "no frame logged twice");
+    let last = *logged.iter().max().expect("frames logged");
     let sent: BTreeSet<u64> = truth.keys().copied().filter(|&s| s <= last).collect();
     let missing: Vec<_> = sent.difference(&logged).collect();
     assert!(
@@ -123,7 +163,30 @@ fn every_frame_sent_is_logged_and_matches_the_truth() {
         missing.len(),
         &missing[..missing.len().min(10)]
     );
-    assert_eq!(logged.len(), log.len(), "no frame logged twice");
+    let unsent: Vec<_> = logged.difference(&sent).collect();
+    assert!(
+        unsent.len() <= 1,
+        "logged but never sent by this rig: {:?}",
+        &unsent[..unsent.len().min(10)]
+    );
+    logged
+}
+
+#[test]
+fn every_frame_sent_is_logged_and_matches_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth_path = dir.path().join("truth.csv");
+    let (mut sim, port) = start_sim(&truth_path);
+    let mut mon = monitor(&port, dir.path(), "5");
+    let status = wait(&mut mon, Duration::from_secs(30));
+    interrupt(&sim);
+    wait(&mut sim, Duration::from_secs(10));
+    assert!(status.success(), "{}", output(&mut mon));
+
+    let log = read_csv(&dir.path().join("run.csv"));
+    let truth = read_truth(&truth_path);
+    assert_every_sent_frame_logged(&log, &truth);
+    assert!(log.len() > 700, "{} frames in 5 s", log.len());
 
     // After deployment the estimates track the truth (the sample set's
     // budget: a few mN, a few µm).
@@ -172,18 +235,22 @@ fn every_frame_sent_is_logged_and_matches_the_truth() {
 #[test]
 fn ctrl_c_leaves_complete_files() {
     let dir = tempfile::tempdir().unwrap();
-    let (mut sim, port) = start_sim(&[]);
+    let truth_path = dir.path().join("truth.csv");
+    let (mut sim, port) = start_sim(&truth_path);
     let mut mon = monitor(&port, dir.path(), "30");
     std::thread::sleep(Duration::from_secs(2));
     interrupt(&mon);
     let status = wait(&mut mon, Duration::from_secs(10));
     interrupt(&sim);
     wait(&mut sim, Duration::from_secs(10));
-    assert!(status.success(), "Ctrl-C is a normal end");
+    assert!(
+        status.success(),
+        "Ctrl-C is a normal end: {}",
+        output(&mut mon)
+    );
     let log = read_csv(&dir.path().join("run.csv"));
     assert!(log.len() > 100);
-    let seqs: Vec<u64> = log.iter().map(|r| num(r, "seq") as u64).collect();
-    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "contiguous");
+    assert_every_sent_frame_logged(&log, &read_truth(&truth_path));
     let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
     assert!(
         mcap::Summary::read(&bytes).unwrap().is_some(),
@@ -194,33 +261,23 @@ fn ctrl_c_leaves_complete_files() {
 #[test]
 fn a_killed_rig_leaves_a_log_complete_to_its_last_frame() {
     let dir = tempfile::tempdir().unwrap();
-    let (mut sim, port) = start_sim(&[]);
+    let truth_path = dir.path().join("truth.csv");
+    let (mut sim, port) = start_sim(&truth_path);
     let mut mon = monitor(&port, dir.path(), "60");
     std::thread::sleep(Duration::from_secs(2));
     sim.kill().unwrap();
     sim.wait().unwrap();
     // A second rig, started once the monitor has let go of the first's
-    // terminal, usually gets the same number: the monitor must stop rather
-    // than read it as its own (its frames would break the log's sequence).
+    // terminal, usually gets the same number: the monitor must stop at once
+    // rather than wait out its duration reading that rig as its own.
     std::thread::sleep(Duration::from_millis(300));
-    let (mut next, next_port) = start_sim(&[]);
+    let (_next, next_port) = start_sim(&dir.path().join("next-truth.csv"));
     let status = wait(&mut mon, Duration::from_secs(10));
-    next.kill().unwrap();
-    next.wait().unwrap();
     println!("killed rig at {port}, next rig at {next_port}");
-    let out = mon.wait_with_output().unwrap();
-    let stderr =
-        String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
-    assert!(status.success(), "{stderr}");
-    assert!(
-        stderr.to_lowercase().contains("disconnected"),
-        "says so: {stderr}"
-    );
+    let said = output(&mut mon);
+    assert!(status.success(), "{said}");
+    assert!(said.contains("disconnected from"), "says so: {said}");
     let log = read_csv(&dir.path().join("run.csv"));
     assert!(log.len() > 100);
-    let seqs: Vec<u64> = log.iter().map(|r| num(r, "seq") as u64).collect();
-    assert!(
-        seqs.windows(2).all(|w| w[1] == w[0] + 1),
-        "contiguous up to the last frame"
-    );
+    assert_every_sent_frame_logged(&log, &read_truth(&truth_path));
 }
