@@ -146,12 +146,11 @@ fn read_truth(path: &Path) -> BTreeMap<u64, BTreeMap<String, String>> {
 
 /// Every frame the rig sent, up to the last one logged, is in the log, once.
 /// Frames the device dropped (its link full, on a loaded machine) were never
-/// sent, so they are neither in the truth nor missed. Returns the log's
-/// sequence numbers.
+/// sent, so they are neither in the truth nor missed.
 fn assert_every_sent_frame_logged(
     log: &[BTreeMap<String, String>],
     truth: &BTreeMap<u64, BTreeMap<String, String>>,
-) -> BTreeSet<u64> {
+) {
     let logged: BTreeSet<u64> = log.iter().map(|r| num(r, "seq") as u64).collect();
     assert_eq!(logged.len(), log.len(), "no frame logged twice");
     let last = *logged.iter().max().expect("frames logged");
@@ -169,7 +168,6 @@ fn assert_every_sent_frame_logged(
         "logged but never sent by this rig: {:?}",
         &unsent[..unsent.len().min(10)]
     );
-    logged
 }
 
 #[test]
