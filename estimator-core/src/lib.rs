@@ -28,7 +28,8 @@ pub mod zeroing;
 pub use calibration::{Actuator, Calibration, CalibrationError};
 pub use curve::Curve;
 pub use estimate::{
-    Deflection, Estimate, Estimator, Reading, Settings, Status, Wrench, tip_mm, tip_vector_mm,
+    Deflection, Estimate, Estimator, Reading, Settings, SettingsError, Status, Wrench, tip_mm,
+    tip_vector_mm,
 };
 pub use geometry::Geometry;
 pub use ldlt::Ldlt4;

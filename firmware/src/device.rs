@@ -211,6 +211,51 @@ pub fn load_calibration(blob: &[u8], n: usize) -> Result<Estimator<f32>, Calibra
     Estimator::new(calibration).map_err(CalibrationRefusal::Invalid)
 }
 
+/// Why the host's settings cannot be used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SettingsRefusal {
+    /// They fail the estimator's checks.
+    Invalid(estimator_core::SettingsError),
+    /// The alarm's clear margin is not finite, negative, or not below the
+    /// admissible radius (the alarm could then never clear).
+    ClearMargin,
+}
+
+impl core::fmt::Display for SettingsRefusal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Invalid(e) => write!(f, "{e}"),
+            Self::ClearMargin => f.write_str("alarm clear margin must be ≥ 0 and below the radius"),
+        }
+    }
+}
+
+/// The host's settings `s` as a device configured with `settings` and
+/// `alarm` takes them: its condition bound and clear cycles stay, which the
+/// host does not set. The host checks with this too before it sends.
+pub fn accept_settings(
+    s: &protocol::Settings,
+    settings: &Settings<f32>,
+    alarm: &AlarmConfig,
+) -> Result<(Settings<f32>, AlarmConfig), SettingsRefusal> {
+    let settings = Settings {
+        contact_threshold_mn: s.contact_threshold_mn,
+        lever_mm: s.lever_mm,
+        admissible_radius_mm: s.admissible_radius_mm,
+        max_condition: settings.max_condition,
+    };
+    settings.validate().map_err(SettingsRefusal::Invalid)?;
+    let margin = s.alarm_clear_margin_mm;
+    if !(margin.is_finite() && margin >= 0.0 && margin < settings.admissible_radius_mm) {
+        return Err(SettingsRefusal::ClearMargin);
+    }
+    let alarm = AlarmConfig {
+        clear_margin_mm: margin,
+        ..*alarm
+    };
+    Ok((settings, alarm))
+}
+
 /// The fault a sensor error stands for.
 fn sensor_fault<E: embedded_hal::i2c::Error>(error: &mprls::Error<E>) -> Fault {
     match error {
@@ -408,28 +453,7 @@ where
                 self.hello();
             }
             HostMessage::StopStream => self.streaming = false,
-            HostMessage::SetSettings(s) => {
-                let settings = Settings {
-                    contact_threshold_mn: s.contact_threshold_mn,
-                    lever_mm: s.lever_mm,
-                    admissible_radius_mm: s.admissible_radius_mm,
-                    max_condition: self.config.settings.max_condition,
-                };
-                let margin_ok =
-                    s.alarm_clear_margin_mm.is_finite() && s.alarm_clear_margin_mm >= 0.0;
-                match settings.validate() {
-                    Ok(()) if margin_ok => {
-                        self.config.settings = settings;
-                        self.config.alarm.clear_margin_mm = s.alarm_clear_margin_mm;
-                        self.link.send(&DeviceMessage::SettingsAck);
-                    }
-                    Ok(()) => self.log(
-                        LogLevel::Error,
-                        format_args!("settings refused: alarm clear margin must be ≥ 0 mm"),
-                    ),
-                    Err(e) => self.log(LogLevel::Error, format_args!("settings refused: {e}")),
-                }
-            }
+            HostMessage::SetSettings(s) => self.apply_settings(&s),
             HostMessage::CalibrationBegin { total_len, crc32 } => {
                 if let Err(reason) = self.upload.begin(total_len, crc32) {
                     self.link
@@ -444,6 +468,24 @@ where
             }
             HostMessage::CalibrationCommit => self.commit_upload(),
         }
+    }
+
+    /// Takes the host's settings, or refuses them whole with the reason.
+    fn apply_settings(&mut self, s: &protocol::Settings) {
+        let reply = match accept_settings(s, &self.config.settings, &self.config.alarm) {
+            Ok((settings, alarm)) => {
+                self.config.settings = settings;
+                self.config.alarm = alarm;
+                DeviceMessage::SettingsAck
+            }
+            Err(refusal) => {
+                let mut detail = String::new();
+                // Truncated to fit: the reason's start says enough.
+                let _ = write!(Truncating(&mut detail), "{refusal}");
+                DeviceMessage::SettingsRefused { detail }
+            }
+        };
+        self.link.send(&reply);
     }
 
     fn commit_upload(&mut self) {
@@ -503,6 +545,11 @@ where
     /// The calibration in use, if any.
     pub fn calibration(&self) -> Option<&Calibration<f32>> {
         self.estimator.as_ref().map(|e| e.calibration())
+    }
+
+    /// The configuration in use, with the host's last accepted settings.
+    pub fn config(&self) -> &DeviceConfig<N> {
+        &self.config
     }
 
     /// Whether frames are being sent.

@@ -11,8 +11,9 @@ pub const MAX_ACTUATORS: usize = 8;
 pub const FIRMWARE_VERSION_MAX: usize = 16;
 /// Bytes of text in one [`DeviceMessage::Log`]; longer text is the sender's to cut.
 pub const LOG_TEXT_MAX: usize = 96;
-/// Bytes of detail in [`RefuseReason::InvalidCalibration`].
-pub const REFUSE_DETAIL_MAX: usize = 48;
+/// Bytes of detail in [`RefuseReason::InvalidCalibration`] and
+/// [`DeviceMessage::SettingsRefused`].
+pub const REFUSE_DETAIL_MAX: usize = 64;
 /// Bytes of calibration blob in one [`HostMessage::CalibrationChunk`].
 pub const CHUNK_MAX: usize = 128;
 /// Largest calibration blob an upload may carry.
@@ -75,6 +76,11 @@ pub enum DeviceMessage {
     Pong {
         /// The ping's nonce, echoed.
         nonce: u32,
+    },
+    /// [`HostMessage::SetSettings`] was refused; the settings in use are unchanged.
+    SettingsRefused {
+        /// Why, e.g. `"lever must be a finite number ≥ 0 mm"`.
+        detail: String<REFUSE_DETAIL_MAX>,
     },
 }
 

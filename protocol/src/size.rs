@@ -19,6 +19,7 @@ pub const MAX_DEVICE_MESSAGE_LEN: usize = max(&[
     CAL_REFUSED,
     SETTINGS_ACK,
     PONG,
+    SETTINGS_REFUSED,
 ]);
 /// Longest postcard encoding of a [`HostMessage`](crate::HostMessage): a `CalibrationChunk`.
 pub const MAX_HOST_MESSAGE_LEN: usize = max(&[
@@ -91,7 +92,7 @@ const PER_ACTUATOR: usize = vec(MAX_ACTUATORS, F32);
 const WRENCH: usize = 4 * F32;
 const DEFLECTION: usize = 4 * F32;
 const SETTINGS: usize = (TAG + F32) + 3 * F32;
-/// `InvalidCalibration(String<48>)`, the longest reason.
+/// `InvalidCalibration(String<64>)`, the longest reason.
 const REFUSE_REASON: usize = TAG + vec(REFUSE_DETAIL_MAX, U8);
 
 const HELLO: usize = TAG + U16 + vec(FIRMWARE_VERSION_MAX, U8) + U32 + U8;
@@ -103,6 +104,7 @@ const CAL_ACK: usize = TAG + U32;
 const CAL_REFUSED: usize = TAG + REFUSE_REASON;
 const SETTINGS_ACK: usize = TAG;
 const PONG: usize = TAG + U32;
+const SETTINGS_REFUSED: usize = TAG + vec(REFUSE_DETAIL_MAX, U8);
 
 const H_HELLO: usize = TAG;
 const PING: usize = TAG + U32;

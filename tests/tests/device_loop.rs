@@ -465,9 +465,21 @@ fn calibration_upload_and_settings() {
     }
     assert!(matches!(replies[3], DeviceMessage::SettingsAck));
     assert!(
-        matches!(replies[4], DeviceMessage::Log { text, .. } if text.contains("settings refused"))
+        matches!(replies[4], DeviceMessage::SettingsRefused { detail } if detail.contains("contact threshold")),
+        "{replies:?}"
     );
     assert!(matches!(replies[5], DeviceMessage::Pong { nonce: 42 }));
+    let config = rig.device().config();
+    assert_eq!(
+        (
+            config.settings.contact_threshold_mn,
+            config.settings.lever_mm,
+            config.settings.admissible_radius_mm,
+            config.alarm.clear_margin_mm
+        ),
+        (Some(0.0), 10.0, 1.2, 0.1),
+        "the accepted settings in use, untouched by the refused ones"
+    );
     assert_eq!(
         rig.device().calibration().unwrap().id,
         0xC0FFEE,

@@ -125,6 +125,7 @@ impl McapLog {
             DeviceMessage::CalibrationAck { .. }
             | DeviceMessage::CalibrationRefused { .. }
             | DeviceMessage::SettingsAck
+            | DeviceMessage::SettingsRefused { .. }
             | DeviceMessage::Pong { .. } => return Ok(()),
         };
         let data = serde_json::to_vec(&body).map_err(|e| self.error(e))?;

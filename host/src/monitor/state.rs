@@ -164,6 +164,7 @@ impl MonitorState {
             }
             DeviceMessage::CalibrationRefused { .. }
             | DeviceMessage::SettingsAck
+            | DeviceMessage::SettingsRefused { .. }
             | DeviceMessage::Pong { .. } => {}
         }
     }

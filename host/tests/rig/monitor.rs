@@ -213,7 +213,10 @@ fn a_device_of_another_protocol_version_is_refused() {
     assert_eq!(out.status.code(), Some(5));
     let err = stderr(&out);
     assert!(
-        err.contains("otosense: the device speaks protocol version 9, this otosense speaks 1"),
+        err.contains(&format!(
+            "otosense: the device speaks protocol version 9, this otosense speaks {}",
+            protocol::PROTOCOL_VERSION
+        )),
         "{err}"
     );
 }

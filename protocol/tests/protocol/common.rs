@@ -88,6 +88,9 @@ pub fn device_messages() -> std::vec::Vec<DeviceMessage> {
         DeviceMessage::CalibrationAck { id: 7 },
         DeviceMessage::SettingsAck,
         DeviceMessage::Pong { nonce: u32::MAX },
+        DeviceMessage::SettingsRefused {
+            detail: text("lever must be a finite number ≥ 0 mm"),
+        },
     ];
     for level in [
         LogLevel::Error,
@@ -196,6 +199,9 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
         },
         DeviceMessage::SettingsAck,
         DeviceMessage::Pong { nonce: u32::MAX },
+        DeviceMessage::SettingsRefused {
+            detail: full_string::<REFUSE_DETAIL_MAX>(),
+        },
     ]
 }
 

@@ -93,8 +93,12 @@ fn discriminants_are_as_documented() {
         .iter()
         .map(|m| first_byte(postcard_bytes(m)))
         .collect();
-    // device_messages(): Hello, Estimate, Fault, CalibrationAck, SettingsAck, Pong, 5 × Log, 6 × Refused.
-    assert_eq!(device, [0, 1, 2, 4, 6, 7, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5]);
+    // device_messages(): Hello, Estimate, Fault, CalibrationAck, SettingsAck, Pong,
+    // SettingsRefused, 5 × Log, 6 × CalibrationRefused.
+    assert_eq!(
+        device,
+        [0, 1, 2, 4, 6, 7, 8, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5]
+    );
     let host: std::vec::Vec<u8> = host_messages()
         .iter()
         .map(|m| first_byte(postcard_bytes(m)))
@@ -125,7 +129,7 @@ fn hello_layout_is_frozen() {
         calibration_id: 300,
         n_actuators: 6,
     };
-    assert_eq!(postcard_bytes(&hello), "00 01 05 30 2e 31 2e 30 ac 02 06");
+    assert_eq!(postcard_bytes(&hello), "00 02 05 30 2e 31 2e 30 ac 02 06");
     assert_eq!(postcard_bytes(&HostMessage::Hello), "00");
 }
 
