@@ -2,11 +2,11 @@
 
 use std::{path::PathBuf, process::ExitCode, time::Duration};
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand, error::ErrorKind};
 use estimator_core::Geometry;
 use otosense::{
     calfile,
-    cmd::{calibrate, demo, estimate, evaluate, flash, monitor, plot, sim, upload},
+    cmd::{calibrate, demo, estimate, evaluate, flash, monitor, plot, settings, sim, upload},
     error::Result,
 };
 
@@ -99,6 +99,32 @@ enum Command {
     Calibration {
         #[command(subcommand)]
         command: CalibrationCommand,
+    },
+    /// Change the device's contact threshold and alarm, and wait for its answer.
+    #[command(
+        allow_negative_numbers = true,
+        after_help = "Settings not given take their defaults, not the device's current values. \
+                      They last until the device restarts; the defaults are compiled in."
+    )]
+    Settings {
+        /// Contact threshold for every actuator, mN; default: each actuator's calibrated noise floor.
+        #[arg(long, value_name = "MN")]
+        contact_threshold_mn: Option<f32>,
+        /// Needle tip's distance beyond the robot's centre, mm.
+        #[arg(long, value_name = "MM", default_value_t = estimator_core::estimate::DEFAULT_LEVER_MM as f32)]
+        lever_mm: f32,
+        /// Tip deflection above which the alarm is raised, mm.
+        #[arg(long, value_name = "MM", default_value_t = estimator_core::estimate::DEFAULT_ADMISSIBLE_RADIUS_MM as f32)]
+        admissible_radius_mm: f32,
+        /// The alarm clears only this far inside the admissible radius, mm.
+        #[arg(long, value_name = "MM", default_value_t = firmware::alarm::AlarmConfig::DEFAULT.clear_margin_mm)]
+        clear_margin_mm: f32,
+        /// Serial port or pseudo-terminal; default: the Teensy, found by USB id.
+        #[arg(long, value_name = "PATH")]
+        port: Option<String>,
+        /// Baud rate (the Teensy's USB serial ignores it).
+        #[arg(long, value_name = "B", default_value_t = 115_200)]
+        baud: u32,
     },
     /// Load firmware onto the Teensy 4.0 (built from this workspace if no HEX is given).
     Flash {
@@ -253,6 +279,15 @@ enum CalibrationCommand {
     },
 }
 
+/// Ends with clap's usage error for `subcommand`: flags that parse one by one
+/// but not together.
+fn usage_error(subcommand: &str, message: String) -> ! {
+    let mut cli = Cli::command();
+    cli.build();
+    let mut command = cli.find_subcommand(subcommand).cloned().unwrap_or(cli);
+    command.error(ErrorKind::ValueValidation, message).exit()
+}
+
 /// A positive number of seconds.
 fn seconds(text: &str) -> std::result::Result<Duration, String> {
     let s: f64 = text
@@ -323,6 +358,28 @@ fn run(cli: Cli) -> Result<()> {
                     baud,
                 },
         } => upload::run(&calibration, port.as_deref(), baud),
+        Command::Settings {
+            contact_threshold_mn,
+            lever_mm,
+            admissible_radius_mm,
+            clear_margin_mm,
+            port,
+            baud,
+        } => {
+            let wanted = protocol::Settings {
+                contact_threshold_mn,
+                lever_mm,
+                admissible_radius_mm,
+                alarm_clear_margin_mm: clear_margin_mm,
+            };
+            if let Some(why) = settings::check(&wanted) {
+                usage_error(
+                    "settings",
+                    format!("the device would refuse these settings: {why}"),
+                );
+            }
+            settings::run(&wanted, port.as_deref(), baud)
+        }
         Command::Flash { hex, wait } => flash::run(hex.as_deref(), wait),
 
         // Without hardware.

@@ -279,3 +279,50 @@ fn a_killed_rig_leaves_a_log_complete_to_its_last_frame() {
     assert!(log.len() > 100);
     assert_every_sent_frame_logged(&log, &read_truth(&truth_path));
 }
+
+#[test]
+fn settings_sent_to_the_rig_change_its_alarm() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut sim, port) = start_sim(&dir.path().join("truth.csv"));
+    // A radius smaller than the rig's tip ever stays within.
+    let out = Command::new(otosense_bin())
+        .args([
+            "settings",
+            "--port",
+            &port,
+            "--admissible-radius-mm",
+            "0.01",
+        ])
+        .args(["--clear-margin-mm", "0.005"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        said.starts_with(&format!("settings in use on {port}: "))
+            && said.contains("admissible radius 0.01 mm"),
+        "{said}"
+    );
+    let mut mon = monitor(&port, dir.path(), "5");
+    let status = wait(&mut mon, Duration::from_secs(30));
+    interrupt(&sim);
+    wait(&mut sim, Duration::from_secs(10));
+    assert!(status.success(), "{}", output(&mut mon));
+    let log = read_csv(&dir.path().join("run.csv"));
+    let trusted: Vec<_> = log.iter().filter(|r| r["status"] == "ok").collect();
+    // Tips that the default 1.45 mm would call safe now raise the alarm.
+    let within_default = trusted
+        .iter()
+        .filter(|r| (0.01..1.4).contains(&num(r, "tip_mm")))
+        .count();
+    assert!(within_default > 50, "{within_default} rows");
+    for row in &trusted {
+        if num(row, "tip_mm") > 0.01 {
+            assert_eq!(row["alarm"], "1", "seq {}", row["seq"]);
+        }
+    }
+}

@@ -7,5 +7,6 @@ pub mod evaluate;
 pub mod flash;
 pub mod monitor;
 pub mod plot;
+pub mod settings;
 pub mod sim;
 pub mod upload;

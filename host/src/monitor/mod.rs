@@ -4,11 +4,14 @@
 //! - [`session`]: bytes in, decoded messages out, [`state`] kept up to date;
 //! - [`csv_log`] and [`mcap_log`]: the recordings;
 //! - [`dashboard`] and [`headless`]: what is shown, from the state alone;
-//! - [`link`]: finding and opening the port, framing what is sent.
+//! - [`link`]: finding and opening the port, framing what is sent;
+//! - [`exchange`]: requests and their answers, for the commands that tell
+//!   the device something.
 
 pub mod csv_log;
 pub mod dashboard;
 pub mod display;
+pub mod exchange;
 pub mod headless;
 pub mod link;
 pub mod mcap_log;

@@ -30,7 +30,7 @@ use protocol::{
 /// Long enough for any step of a test on a loaded machine; only a safety net.
 pub const PATIENCE: Duration = Duration::from_secs(20);
 
-/// What the fake device answers to a committed upload.
+/// What the fake device answers to a committed upload, and to settings.
 #[derive(Clone)]
 pub enum Verdict {
     /// `CalibrationAck` with the uploaded calibration's id.
@@ -226,9 +226,19 @@ fn answer(
                 (Verdict::Silent, _) => None,
             }
         }
+        HostMessage::SetSettings(_) => match &behaviour.verdict {
+            Verdict::Ack | Verdict::AckOther(_) => Some(DeviceMessage::SettingsAck),
+            Verdict::Refuse(_) => Some(DeviceMessage::SettingsRefused {
+                detail: heapless::String::try_from(SETTINGS_REFUSAL).expect("short"),
+            }),
+            Verdict::Silent => None,
+        },
         _ => None,
     }
 }
+
+/// The reason the fake device gives for refusing settings.
+pub const SETTINGS_REFUSAL: &str = "radius beyond what this robot can reach";
 
 /// The device's hello at `protocol_version`.
 pub fn hello(protocol_version: u16) -> DeviceMessage {

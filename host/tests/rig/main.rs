@@ -9,6 +9,7 @@ mod monitor;
 mod plot;
 mod recordings;
 mod session;
+mod settings;
 mod upload;
 
 use std::{

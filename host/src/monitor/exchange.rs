@@ -1,0 +1,118 @@
+//! Requests and their answers, for the commands that tell the device
+//! something (`calibration upload`, `settings`) rather than watch it: the
+//! port opened, the device's hello and version checked, then messages sent
+//! and answers waited for, each within a timeout.
+
+use std::{
+    io::{ErrorKind, Read},
+    time::{Duration, Instant},
+};
+
+use protocol::{Decoder, DeviceMessage, HostMessage, MAX_DEVICE_FRAME_LEN};
+use serialport::SerialPort;
+
+use super::link::{self, Target};
+use crate::error::{Error, Result};
+
+/// How long the device has to answer a hello, or to judge a request.
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(3);
+/// How long one read or write on the port may wait.
+const PORT_TIMEOUT: Duration = Duration::from_millis(100);
+
+/// An open port to a device that has said hello in this protocol version.
+pub struct Exchange {
+    port: Box<dyn SerialPort>,
+    path: String,
+    decoder: Decoder<DeviceMessage, MAX_DEVICE_FRAME_LEN>,
+}
+
+impl Exchange {
+    /// Opens `port` (the Teensy when `None`) and checks the device's version.
+    pub fn open(port: Option<&str>, baud: u32) -> Result<Self> {
+        let path = Target::new(port).resolve()?;
+        let mut port = link::open(&path, baud)?;
+        port.set_timeout(PORT_TIMEOUT)
+            .map_err(|e| Error::Device(format!("{path}: {e}")))?;
+        let mut exchange = Self {
+            port,
+            path,
+            decoder: Decoder::new(),
+        };
+        exchange.send(&HostMessage::Hello)?;
+        match exchange.answer(|m| matches!(m, DeviceMessage::Hello { .. }))? {
+            Some(DeviceMessage::Hello {
+                protocol_version, ..
+            }) => link::check_version(protocol_version)?,
+            _ => return Err(exchange.silent("a hello")),
+        }
+        Ok(exchange)
+    }
+
+    /// The port's path.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// Sends one message.
+    pub fn send(&mut self, message: &HostMessage) -> Result<()> {
+        link::send(&mut self.port, std::slice::from_ref(message))
+            .map_err(|e| Error::Device(format!("{}: cannot write: {e}", self.path)))
+    }
+
+    /// The first message that `wanted` accepts among the bytes already
+    /// received, without waiting.
+    pub fn arrived(
+        &mut self,
+        wanted: impl Fn(&DeviceMessage) -> bool,
+    ) -> Result<Option<DeviceMessage>> {
+        while self.port.bytes_to_read().unwrap_or(0) > 0 {
+            if let Some(m) = self.read()?.into_iter().find(&wanted) {
+                return Ok(Some(m));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The first message that `wanted` accepts, within [`ANSWER_TIMEOUT`].
+    pub fn answer(
+        &mut self,
+        wanted: impl Fn(&DeviceMessage) -> bool,
+    ) -> Result<Option<DeviceMessage>> {
+        let deadline = Instant::now() + ANSWER_TIMEOUT;
+        while Instant::now() < deadline {
+            if let Some(m) = self.read()?.into_iter().find(&wanted) {
+                return Ok(Some(m));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The error for a device that did not answer `what` in time.
+    pub fn silent(&self, what: &str) -> Error {
+        Error::Device(format!(
+            "{}: no answer to {what} within {} s: is the device's firmware running?",
+            self.path,
+            ANSWER_TIMEOUT.as_secs()
+        ))
+    }
+
+    /// Whatever arrives within one port timeout, decoded.
+    fn read(&mut self) -> Result<Vec<DeviceMessage>> {
+        let mut buf = [0u8; 1024];
+        match self.port.read(&mut buf) {
+            Ok(0) => Err(Error::Device(format!(
+                "{}: the device went away",
+                self.path
+            ))),
+            Ok(n) => Ok(self
+                .decoder
+                .push(&buf[..n])
+                .filter_map(|r| r.ok())
+                .collect()),
+            Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::Interrupted) => {
+                Ok(Vec::new())
+            }
+            Err(e) => Err(Error::Device(format!("{}: cannot read: {e}", self.path))),
+        }
+    }
+}
