@@ -110,6 +110,17 @@ fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
     }
 }
 
+/// `monitor --duration 5` on the rig at `port`, which is stopped then;
+/// returns the CSV log's rows.
+fn record_5_s(sim: &mut Running, port: &str, dir: &Path) -> Vec<BTreeMap<String, String>> {
+    let mut mon = monitor(port, dir, "5");
+    let status = wait(&mut mon, Duration::from_secs(30));
+    interrupt(sim);
+    wait(sim, Duration::from_secs(10));
+    assert!(status.success(), "{}", output(&mut mon));
+    read_csv(&dir.join("run.csv"))
+}
+
 fn interrupt(child: &Child) {
     signal::kill(Pid::from_raw(child.id() as i32), signal::Signal::SIGINT).unwrap();
 }
@@ -175,13 +186,7 @@ fn every_frame_sent_is_logged_and_matches_the_truth() {
     let dir = tempfile::tempdir().unwrap();
     let truth_path = dir.path().join("truth.csv");
     let (mut sim, port) = start_sim(&truth_path);
-    let mut mon = monitor(&port, dir.path(), "5");
-    let status = wait(&mut mon, Duration::from_secs(30));
-    interrupt(&sim);
-    wait(&mut sim, Duration::from_secs(10));
-    assert!(status.success(), "{}", output(&mut mon));
-
-    let log = read_csv(&dir.path().join("run.csv"));
+    let log = record_5_s(&mut sim, &port, dir.path());
     let truth = read_truth(&truth_path);
     assert_every_sent_frame_logged(&log, &truth);
     assert!(log.len() > 700, "{} frames in 5 s", log.len());
@@ -307,12 +312,7 @@ fn settings_sent_to_the_rig_change_its_alarm() {
             && said.contains("admissible radius 0.01 mm"),
         "{said}"
     );
-    let mut mon = monitor(&port, dir.path(), "5");
-    let status = wait(&mut mon, Duration::from_secs(30));
-    interrupt(&sim);
-    wait(&mut sim, Duration::from_secs(10));
-    assert!(status.success(), "{}", output(&mut mon));
-    let log = read_csv(&dir.path().join("run.csv"));
+    let log = record_5_s(&mut sim, &port, dir.path());
     let trusted: Vec<_> = log.iter().filter(|r| r["status"] == "ok").collect();
     // Tips that the default 1.45 mm would call safe now raise the alarm.
     let within_default = trusted
