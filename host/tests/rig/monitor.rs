@@ -128,6 +128,9 @@ fn a_killed_device_leaves_a_whole_log_and_the_monitor_goes_on() {
     let cut = frame(&DeviceMessage::Estimate(estimate(50)));
     device.send([estimates(0..50), cut[..40].to_vec()].concat());
     wait_rows(&csv, 50);
+    // Unplugged, the stable name goes first (as udev removes it): the pty's
+    // number may be handed to another test's device at once.
+    std::fs::remove_file(&port).expect("unplug");
     device.kill();
     let out = child.wait_with_output().expect("monitor ends");
     let err = stderr(&out);
@@ -157,10 +160,10 @@ fn unplug_and_replug_reconnects_and_keeps_logging() {
     first.wait_for_stream_start();
     first.send(estimates(0..20));
     wait_rows(&csv, 20);
+    std::fs::remove_file(&port).expect("unplug");
     first.kill();
 
     let second = FakeDevice::start(Behaviour::default());
-    std::fs::remove_file(&port).expect("unplug");
     std::os::unix::fs::symlink(&second.path, &port).expect("replug");
     second.wait_for_stream_start();
     second.send(estimates(0..30));
