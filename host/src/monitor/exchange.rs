@@ -1,9 +1,12 @@
 //! Requests and their answers, for the commands that tell the device
 //! something (`calibration upload`, `settings`) rather than watch it: the
 //! port opened, the device's hello and version checked, then messages sent
-//! and answers waited for, each within a timeout.
+//! and answers waited for, each within a timeout. A message that arrives
+//! before it is asked for (an ack read while looking for a refusal) is kept
+//! until it is.
 
 use std::{
+    collections::VecDeque,
     io::{ErrorKind, Read},
     time::{Duration, Instant},
 };
@@ -18,12 +21,16 @@ use crate::error::{Error, Result};
 pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(3);
 /// How long one read or write on the port may wait.
 const PORT_TIMEOUT: Duration = Duration::from_millis(100);
+/// Messages kept until asked for; the oldest go first (a streaming device
+/// sends frames nobody here asks for).
+const PENDING_MAX: usize = 64;
 
 /// An open port to a device that has said hello in this protocol version.
 pub struct Exchange {
     port: Box<dyn SerialPort>,
     path: String,
     decoder: Decoder<DeviceMessage, MAX_DEVICE_FRAME_LEN>,
+    pending: VecDeque<DeviceMessage>,
 }
 
 impl Exchange {
@@ -37,6 +44,7 @@ impl Exchange {
             port,
             path,
             decoder: Decoder::new(),
+            pending: VecDeque::with_capacity(PENDING_MAX),
         };
         exchange.send(&HostMessage::Hello)?;
         match exchange.answer(|m| matches!(m, DeviceMessage::Hello { .. }))? {
@@ -59,18 +67,16 @@ impl Exchange {
             .map_err(|e| Error::Device(format!("{}: cannot write: {e}", self.path)))
     }
 
-    /// The first message that `wanted` accepts among the bytes already
+    /// The first message that `wanted` accepts among those already
     /// received, without waiting.
     pub fn arrived(
         &mut self,
         wanted: impl Fn(&DeviceMessage) -> bool,
     ) -> Result<Option<DeviceMessage>> {
         while self.port.bytes_to_read().unwrap_or(0) > 0 {
-            if let Some(m) = self.read()?.into_iter().find(&wanted) {
-                return Ok(Some(m));
-            }
+            self.receive()?;
         }
-        Ok(None)
+        Ok(self.take(wanted))
     }
 
     /// The first message that `wanted` accepts, within [`ANSWER_TIMEOUT`].
@@ -79,12 +85,15 @@ impl Exchange {
         wanted: impl Fn(&DeviceMessage) -> bool,
     ) -> Result<Option<DeviceMessage>> {
         let deadline = Instant::now() + ANSWER_TIMEOUT;
-        while Instant::now() < deadline {
-            if let Some(m) = self.read()?.into_iter().find(&wanted) {
+        loop {
+            if let Some(m) = self.take(&wanted) {
                 return Ok(Some(m));
             }
+            if Instant::now() >= deadline {
+                return Ok(None);
+            }
+            self.receive()?;
         }
-        Ok(None)
     }
 
     /// The error for a device that did not answer `what` in time.
@@ -96,23 +105,34 @@ impl Exchange {
         ))
     }
 
-    /// Whatever arrives within one port timeout, decoded.
-    fn read(&mut self) -> Result<Vec<DeviceMessage>> {
+    /// Removes and returns the oldest pending message `wanted` accepts.
+    fn take(&mut self, wanted: impl Fn(&DeviceMessage) -> bool) -> Option<DeviceMessage> {
+        let at = self.pending.iter().position(wanted)?;
+        self.pending.remove(at)
+    }
+
+    /// Whatever arrives within one port timeout, decoded into `pending`.
+    fn receive(&mut self) -> Result<()> {
         let mut buf = [0u8; 1024];
-        match self.port.read(&mut buf) {
-            Ok(0) => Err(Error::Device(format!(
-                "{}: the device went away",
-                self.path
-            ))),
-            Ok(n) => Ok(self
-                .decoder
-                .push(&buf[..n])
-                .filter_map(|r| r.ok())
-                .collect()),
-            Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::Interrupted) => {
-                Ok(Vec::new())
+        let n = match self.port.read(&mut buf) {
+            Ok(0) => {
+                return Err(Error::Device(format!(
+                    "{}: the device went away",
+                    self.path
+                )));
             }
-            Err(e) => Err(Error::Device(format!("{}: cannot read: {e}", self.path))),
+            Ok(n) => n,
+            Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::Interrupted) => {
+                return Ok(());
+            }
+            Err(e) => return Err(Error::Device(format!("{}: cannot read: {e}", self.path))),
+        };
+        for message in self.decoder.push(&buf[..n]).filter_map(|r| r.ok()) {
+            if self.pending.len() == PENDING_MAX {
+                self.pending.pop_front();
+            }
+            self.pending.push_back(message);
         }
+        Ok(())
     }
 }

@@ -1,12 +1,13 @@
 //! `otosense calibration upload` against a fake device on a pty.
 
-use std::{path::PathBuf, process::Output};
+use std::{path::PathBuf, process::Output, thread, time::Duration};
 
 use estimator_core::Calibration;
-use protocol::{RefuseReason, heapless};
+use otosense::monitor::exchange::Exchange;
+use protocol::{DeviceMessage, RefuseReason, heapless};
 
 use crate::{
-    fake::{Behaviour, FakeDevice, Seen, Verdict},
+    fake::{Behaviour, FakeDevice, Seen, Verdict, frame},
     otosense, stderr,
 };
 
@@ -76,6 +77,23 @@ fn an_ack_for_another_calibration_is_an_error() {
     let err = refused_with(Verdict::AckOther(12));
     let expected = format!("the device acknowledged calibration 12, not {id}");
     assert!(err.contains(&expected), "{err}");
+}
+
+#[test]
+fn an_answer_read_before_it_is_asked_for_is_kept() {
+    let device = FakeDevice::start(Behaviour::default());
+    let mut exchange = Exchange::open(Some(&device.path), 115_200).expect("hello answered");
+    // A device that acks the commit at once: the ack is read while the
+    // upload still looks for a refusal.
+    device.send(frame(&DeviceMessage::CalibrationAck { id: 7 }));
+    thread::sleep(Duration::from_millis(300));
+    let refusal = |m: &DeviceMessage| matches!(m, DeviceMessage::CalibrationRefused { .. });
+    assert_eq!(exchange.arrived(refusal).expect("reads"), None);
+    let ack = |m: &DeviceMessage| matches!(m, DeviceMessage::CalibrationAck { .. });
+    assert_eq!(
+        exchange.answer(ack).expect("reads"),
+        Some(DeviceMessage::CalibrationAck { id: 7 })
+    );
 }
 
 #[test]
