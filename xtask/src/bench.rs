@@ -171,12 +171,13 @@ fn print_device(r: &Report, firmware: &Firmware) {
         count("encode")
     );
     println!(
-        "  stack: step {} B, encode {} B, validate {} B, upload {} B (limit {} B for the loop)",
+        "  stack: step {} B, encode {} B, validate {} B (limit {} B), upload {} B (limit {} B)",
         stack("step"),
         stack("encode"),
         stack("validate"),
+        budget::STACK_BYTES,
         stack("upload"),
-        budget::STACK_BYTES
+        budget::UPLOAD_STACK_BYTES
     );
     match firmware {
         Firmware::Measured { sizes, .. } => println!(

@@ -6,11 +6,16 @@ use std::fmt;
 /// The full estimate step, in M7 instructions: at 600 MHz about 5 µs, 0.1 %
 /// of the 5 ms sensor cycle.
 pub const STEP_INSNS: u64 = 3_000;
-/// Stack of the device loop's operations, in bytes: half of the 16 KiB
-/// that teensy4-bsp reserves for the one stack that main, every RTIC task
-/// and every interrupt share, leaving the rest to USB, the drivers and
-/// exception frames.
+/// Stack of one cycle's operations (step, frame encoding, calibration
+/// validation), in bytes. They run on top of `main`'s frame, which holds
+/// the device (about 43 KB), in the firmware's one 96 KB stack that USB,
+/// the drivers and exception frames share too.
 pub const STACK_BYTES: u64 = 8 * 1024;
+/// Stack of committing an upload (decode, validate, build the estimator),
+/// in bytes: the calibration (about 5.5 KB) is decoded by value, so this is
+/// the loop's deepest path; with `main`'s frame it must fit the 96 KB stack
+/// with room to spare.
+pub const UPLOAD_STACK_BYTES: u64 = 32 * 1024;
 /// The firmware's flash image, in bytes.
 pub const FLASH_BYTES: u64 = 128 * 1024;
 /// The firmware's static RAM (`.data + .bss + .uninit`), in bytes.

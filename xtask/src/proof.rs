@@ -14,8 +14,9 @@ use crate::{
     workspace::Workspace,
 };
 
-/// The operations of the device loop whose stack the budget bounds.
-const LOOP_OPERATIONS: [&str; 3] = ["step", "encode", "validate"];
+/// The operations of every cycle, whose stack the `stack` budget bounds;
+/// an upload's commit has a budget of its own.
+const CYCLE_OPERATIONS: [&str; 3] = ["step", "encode", "validate"];
 
 /// Runs the proof; `Ok(false)` when a check or budget failed.
 pub fn run(ws: &Workspace) -> Result<bool> {
@@ -44,11 +45,12 @@ pub fn run(ws: &Workspace) -> Result<bool> {
                 sizes.stack_reserved,
                 sizes.heap_reserved
             );
-            if sizes.stack_reserved < 2 * budget::STACK_BYTES {
+            // `main`'s frame (about 43 KB) and the deepest operation on top.
+            if sizes.stack_reserved < 2 * budget::UPLOAD_STACK_BYTES {
                 println!(
-                    "FAILED: the firmware reserves {} B of stack; the stack budget assumes at least {} B",
+                    "FAILED: the firmware reserves {} B of stack; the stack budgets assume at least {} B",
                     sizes.stack_reserved,
-                    2 * budget::STACK_BYTES
+                    2 * budget::UPLOAD_STACK_BYTES
                 );
                 ok = false;
             }
@@ -98,11 +100,11 @@ fn step_budget(report: &Report) -> Result<Budget> {
     })
 }
 
-/// The four budgets: step and stack from m7, flash and static RAM from the
+/// The budgets: step and the two stacks from m7, flash and static RAM from the
 /// firmware (missing until it exists).
 pub fn budgets(report: &Report, firmware: &Firmware) -> Result<Vec<Budget>> {
     let mut stack = 0;
-    for op in LOOP_OPERATIONS {
+    for op in CYCLE_OPERATIONS {
         stack = stack.max(report.stack_of(op)?);
     }
     let sizes = match firmware {
@@ -115,6 +117,11 @@ pub fn budgets(report: &Report, firmware: &Firmware) -> Result<Vec<Budget>> {
             name: "stack",
             measured: Some(stack),
             limit: budget::STACK_BYTES,
+        },
+        Budget {
+            name: "stack_upload",
+            measured: Some(report.stack_of("upload")?),
+            limit: budget::UPLOAD_STACK_BYTES,
         },
         Budget {
             name: "flash",
