@@ -16,6 +16,10 @@ pub const STACK_BYTES: u64 = 8 * 1024;
 /// the loop's deepest path; with `main`'s frame it must fit the 96 KB stack
 /// with room to spare.
 pub const UPLOAD_STACK_BYTES: u64 = 32 * 1024;
+/// `main`'s own frame, rounded up: the device struct and its start-up
+/// temporaries, about 43 KB by the call graph (`firmware/build.rs`). The
+/// firmware's reserved stack must hold it and the deepest operation.
+pub const MAIN_FRAME_BYTES: u64 = 48 * 1024;
 /// The firmware's flash image, in bytes.
 pub const FLASH_BYTES: u64 = 128 * 1024;
 /// The firmware's static RAM (`.data + .bss + .uninit`), in bytes.

@@ -45,12 +45,11 @@ pub fn run(ws: &Workspace) -> Result<bool> {
                 sizes.stack_reserved,
                 sizes.heap_reserved
             );
-            // `main`'s frame (about 43 KB) and the deepest operation on top.
-            if sizes.stack_reserved < 2 * budget::UPLOAD_STACK_BYTES {
+            let needed = budget::MAIN_FRAME_BYTES + budget::UPLOAD_STACK_BYTES;
+            if sizes.stack_reserved < needed {
                 println!(
-                    "FAILED: the firmware reserves {} B of stack; the stack budgets assume at least {} B",
+                    "FAILED: the firmware reserves {} B of stack; main's frame and the stack budgets need {needed} B",
                     sizes.stack_reserved,
-                    2 * budget::UPLOAD_STACK_BYTES
                 );
                 ok = false;
             }
