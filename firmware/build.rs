@@ -10,6 +10,11 @@
 //! actuators in `$OUT_DIR/calibration_actuators.rs` so that the binary can
 //! refuse at compile time a calibration for another rig.
 //!
+//! The settings the device boots with are `$OTOSENSE_SETTINGS`, the TOML
+//! of an `estimator_core::Settings` (what `otosense flash` passes), or the
+//! defaults; they are checked as the device checks the host's, and written
+//! as a Rust expression to `$OUT_DIR/settings.rs`, bit-exact.
+//!
 //! The linker script, `otosense.x`, is the bsp's `t4link.x` (same FlexRAM
 //! banks and placement) with a larger stack and no heap: the device loop
 //! lives in `main`'s frame (about 43 KB, the device struct and its start-up
@@ -29,6 +34,7 @@ mod board {
     /// Where the calibration comes from, when the variable is not set.
     const DEFAULT_CALIBRATION: &str = "data/sample/calibration.toml";
     const CALIBRATION_VAR: &str = "OTOSENSE_CALIBRATION";
+    const SETTINGS_VAR: &str = "OTOSENSE_SETTINGS";
 
     pub fn run() -> Result<(), Box<dyn Error>> {
         let manifest = PathBuf::from(env::var("CARGO_MANIFEST_DIR")?);
@@ -55,10 +61,35 @@ mod board {
             device.actuators.len().to_string(),
         )?;
 
+        println!("cargo:rerun-if-env-changed={SETTINGS_VAR}");
+        let settings: estimator_core_build::Settings<f32> = match env::var(SETTINGS_VAR) {
+            Ok(text) => toml::from_str(&text).map_err(|e| format!("{SETTINGS_VAR}: {e}"))?,
+            Err(_) => estimator_core_build::Settings::default(),
+        };
+        settings
+            .validate()
+            .map_err(|e| format!("{SETTINGS_VAR}: the device would refuse: {e}"))?;
+        fs::write(out.join("settings.rs"), settings_expression(&settings))?;
+
         if env::var("CARGO_CFG_TARGET_OS")? == "none" {
             link()?;
         }
         Ok(())
+    }
+
+    /// `settings` as an expression of its exact bits.
+    fn settings_expression(s: &estimator_core_build::Settings<f32>) -> String {
+        let bits = |x: f32| format!("f32::from_bits({:#010x})", x.to_bits());
+        let threshold = s
+            .contact_threshold_mn
+            .map_or("None".to_string(), |t| format!("Some({})", bits(t)));
+        format!(
+            "estimator_core::Settings {{ contact_threshold_mn: {threshold}, lever_mm: {}, \
+             admissible_radius_mm: {}, clear_margin_mm: {} }}",
+            bits(s.lever_mm),
+            bits(s.admissible_radius_mm),
+            bits(s.clear_margin_mm)
+        )
     }
 
     /// Stack: the deepest path the call graph shows is about 63 KB (`main`,

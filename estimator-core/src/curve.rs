@@ -66,11 +66,6 @@ impl<T: Real> Curve<T> {
         Ok(())
     }
 
-    /// The first and last knot.
-    pub fn domain(&self) -> Option<(T, T)> {
-        Some((*self.knots.first()?, *self.knots.last()?))
-    }
-
     /// `y(x)`; the end values beyond the end knots; NaN for a NaN `x` or an
     /// empty curve. Never panics.
     ///

@@ -8,7 +8,7 @@ use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    MAX_ACTUATORS, Real,
+    MAX_ACTUATORS, Real, Settings,
     calibration::{Calibration, CalibrationError},
     geometry::Geometry,
     ldlt::Ldlt4,
@@ -39,85 +39,10 @@ impl Status {
     ];
 }
 
-/// Settings of the estimate that are not properties of the robot.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(bound = "T: Real")]
-pub struct Settings<T: Real> {
-    /// Contact threshold for every actuator (mN); `None` uses each
-    /// actuator's calibrated noise floor. `Some(0)` is the paper's rule.
-    pub contact_threshold_mn: Option<T>,
-    /// Needle tip's distance beyond the robot's centre (mm).
-    pub lever_mm: T,
-    /// Tip deflection above this is unsafe (mm).
-    pub admissible_radius_mm: T,
-    /// Largest acceptable condition bound of the scaled `K` (see [`Ldlt4::condition_bound`]).
-    pub max_condition: T,
-}
-
-/// The default lever: the robot in the middle of a 25 mm ear canal.
-pub const DEFAULT_LEVER_MM: f64 = 12.5;
-/// The default admissible radius on the eardrum.
-pub const DEFAULT_ADMISSIBLE_RADIUS_MM: f64 = 1.45;
-/// The default condition bound: in `f32` this keeps about three significant
+/// Largest acceptable condition bound of the scaled `K` (see
+/// [`Ldlt4::condition_bound`]): in `f32` this keeps about three significant
 /// digits in `u`; the paper's robot sits near 16 (the bound's minimum).
-pub const DEFAULT_MAX_CONDITION: f64 = 1e4;
-
-impl<T: Real> Default for Settings<T> {
-    fn default() -> Self {
-        Self {
-            contact_threshold_mn: None,
-            lever_mm: T::of(DEFAULT_LEVER_MM),
-            admissible_radius_mm: T::of(DEFAULT_ADMISSIBLE_RADIUS_MM),
-            max_condition: T::of(DEFAULT_MAX_CONDITION),
-        }
-    }
-}
-
-/// Why settings were refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SettingsError {
-    /// The contact threshold is not finite or negative.
-    Threshold,
-    /// The lever is not finite or negative.
-    Lever,
-    /// The admissible radius is not finite and positive.
-    Radius,
-    /// The condition bound is not finite or below 16, its least possible value.
-    Condition,
-}
-
-impl core::fmt::Display for SettingsError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(match self {
-            Self::Threshold => "contact threshold must be a finite number ≥ 0 mN",
-            Self::Lever => "lever must be a finite number ≥ 0 mm",
-            Self::Radius => "admissible radius must be a finite number > 0 mm",
-            Self::Condition => "condition bound must be a finite number ≥ 16",
-        })
-    }
-}
-
-impl<T: Real> Settings<T> {
-    /// Checks that every setting is usable.
-    pub fn validate(&self) -> Result<(), SettingsError> {
-        let finite_nonneg = |x: T| x.is_finite() && x >= T::zero();
-        if let Some(t) = self.contact_threshold_mn
-            && !finite_nonneg(t)
-        {
-            return Err(SettingsError::Threshold);
-        }
-        if !finite_nonneg(self.lever_mm) {
-            return Err(SettingsError::Lever);
-        }
-        if !(self.admissible_radius_mm.is_finite() && self.admissible_radius_mm > T::zero()) {
-            return Err(SettingsError::Radius);
-        }
-        if !(self.max_condition.is_finite() && self.max_condition >= T::of(16.0)) {
-            return Err(SettingsError::Condition);
-        }
-        Ok(())
-    }
-}
+pub const MAX_CONDITION: f64 = 1e4;
 
 /// One sample of the rig: per actuator (first `n` entries) volume and
 /// absolute pressure. NaN marks a missing reading.
@@ -254,11 +179,6 @@ impl<T: Real> Estimator<T> {
         self.geometry.is_empty()
     }
 
-    /// The ambient pressure per sensor in use (kPa).
-    pub fn ambient_kpa(&self) -> &[T] {
-        self.ambient_kpa.get(..self.len()).unwrap_or(&[])
-    }
-
     /// Replaces the ambient pressures (see [`crate::zeroing`]); non-finite
     /// entries keep the calibration's value.
     pub fn set_ambient_kpa(&mut self, ambient_kpa: &[T]) {
@@ -330,7 +250,7 @@ impl<T: Real> Estimator<T> {
         // eqs. 8–9, in N, N·mm, mm and rad
         let k_task = self.geometry.stiffness(stiffness.get(..n).unwrap_or(&[]));
         let solved = Ldlt4::factor(&k_task)
-            .filter(|ldlt| !(ldlt.condition_bound(&k_task) > settings.max_condition));
+            .filter(|ldlt| !(ldlt.condition_bound(&k_task) > T::of(MAX_CONDITION)));
         match solved {
             Some(ldlt) => {
                 let u = ldlt.solve(&(w * milli));

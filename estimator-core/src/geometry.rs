@@ -76,7 +76,7 @@ impl<T: Real> Geometry<T> {
         &self.rows
     }
 
-    /// `w = H f` (eq. 1): forces in mN give `[fx mN, fy mN, tx mN·mm, ty mN·mm]`.
+    /// `w = H f` (eq. 5): forces in mN give `[fx mN, fy mN, tx mN·mm, ty mN·mm]`.
     pub fn wrench(&self, forces: &[T]) -> Vector4<T> {
         self.rows
             .iter()

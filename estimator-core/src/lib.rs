@@ -10,12 +10,15 @@
 //! - [`geometry`]: the actuation matrix `H` from each actuator's angle and offset.
 //! - [`curve`]: the functions of volume the calibration is made of.
 //! - [`calibration`]: the per-actuator model and its validation.
-//! - [`estimate`]: the step, its status flags and settings.
+//! - [`estimate`]: the step and its status flags.
+//! - [`settings`]: the contact threshold and the alarm's geometry, checked.
+//! - [`alarm`]: the alarm rule's latch, the same on the device and offline.
 //! - [`zeroing`]: ambient pressure from a recording's zero-volume start.
 //! - [`fit`]: building a calibration from characterisation sweeps (host side).
 #![no_std]
 #![deny(missing_docs)]
 
+pub mod alarm;
 pub mod calibration;
 pub mod curve;
 pub mod estimate;
@@ -23,17 +26,19 @@ pub mod fit;
 pub mod geometry;
 mod ldlt;
 mod real;
+pub mod settings;
 pub mod zeroing;
 
+pub use alarm::AlarmLatch;
 pub use calibration::{Actuator, Calibration, CalibrationError};
 pub use curve::Curve;
 pub use estimate::{
-    Deflection, Estimate, Estimator, Reading, Settings, SettingsError, Status, Wrench, tip_mm,
-    tip_vector_mm,
+    Deflection, Estimate, Estimator, Reading, Status, Wrench, tip_mm, tip_vector_mm,
 };
 pub use geometry::Geometry;
 pub use ldlt::Ldlt4;
 pub use real::Real;
+pub use settings::{Settings, SettingsError};
 
 /// Most actuators a robot may have (contact bits travel in a `u8`).
 pub const MAX_ACTUATORS: usize = 8;

@@ -230,52 +230,6 @@ fn calibration_is_validated() {
 }
 
 #[test]
-fn settings_are_validated() {
-    let ok = Settings::<f64>::default();
-    assert!(ok.validate().is_ok());
-    assert!(
-        Settings {
-            contact_threshold_mn: Some(f64::NAN),
-            ..ok
-        }
-        .validate()
-        .is_err()
-    );
-    assert!(
-        Settings {
-            contact_threshold_mn: Some(-1.0),
-            ..ok
-        }
-        .validate()
-        .is_err()
-    );
-    assert!(
-        Settings {
-            admissible_radius_mm: 0.0,
-            ..ok
-        }
-        .validate()
-        .is_err()
-    );
-    assert!(
-        Settings {
-            lever_mm: f64::INFINITY,
-            ..ok
-        }
-        .validate()
-        .is_err()
-    );
-    assert!(
-        Settings {
-            max_condition: 3.0,
-            ..ok
-        }
-        .validate()
-        .is_err()
-    );
-}
-
-#[test]
 fn single_precision_agrees_with_double() {
     let est64 = estimator();
     let est32 = Estimator::<f32>::new(paper_calibration().cast()).unwrap();

@@ -17,18 +17,19 @@ use embedded_hal::{
 };
 use embedded_io::{Read, ReadReady, Write, WriteReady};
 use estimator_core::{
-    Calibration, Estimate, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
+    AlarmLatch, Calibration, Estimate, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
     zeroing::AmbientZeroing,
 };
 use protocol::{
-    Deflection, DeviceMessage, EstimateFrame, HostMessage, LogLevel, PROTOCOL_VERSION,
-    RefuseReason, UploadAssembler, Wrench, heapless::String,
+    CalibrationSource, DeviceMessage, DeviceState, EstimateFrame, Hello, HostMessage, LogLevel,
+    PROTOCOL_VERSION, RefuseReason, ResetCause, UploadAssembler,
+    heapless::String,
+    status::{Fault, status_word},
 };
 
 use crate::{
-    alarm::{AlarmConfig, AlarmLatch, AlarmOutput},
+    alarm::AlarmOutput,
     clock::Clock,
-    fault::{Fault, status_word},
     link::Link,
     mprls::{self, Conversion, Mprls},
     tmcl::{PositionPoller, SyringeGeometry, Tmcl},
@@ -59,12 +60,12 @@ pub struct DeviceConfig<const N: usize> {
     pub pump_timeout_us: u64,
     /// A cycle ends at the latest this long after the last (µs), reported or not.
     pub max_cycle_us: u64,
-    /// Estimate settings (threshold, lever, admissible radius, condition bound).
+    /// Estimate and alarm settings at boot (compiled in); the host may replace them.
     pub settings: Settings<f32>,
-    /// Alarm pin level and hysteresis.
-    pub alarm: AlarmConfig,
     /// Take ambient pressure from the sensors while all volumes are zero at start.
     pub zero_on_start: bool,
+    /// Why the device started (the board reads it from the chip).
+    pub reset_cause: ResetCause,
 }
 
 impl<const N: usize> DeviceConfig<N> {
@@ -83,8 +84,8 @@ impl<const N: usize> DeviceConfig<N> {
             pump_timeout_us: 5_000,
             max_cycle_us: 12_000,
             settings: Settings::default(),
-            alarm: AlarmConfig::DEFAULT,
             zero_on_start: true,
+            reset_cause: ResetCause::PowerOn,
         }
     }
 }
@@ -119,31 +120,11 @@ pub struct Cycle {
 impl Cycle {
     /// The frame the host gets for this cycle, of `n` actuators.
     pub fn frame(&self, n: usize, frames_dropped: u32) -> EstimateFrame {
-        let e = &self.estimate;
-        let take = |values: &[f32; MAX_ACTUATORS]| values.iter().take(n).copied().collect();
         EstimateFrame {
             seq: self.seq,
             t_us: self.t_us,
-            volumes_ul: take(&self.reading.volumes_ul),
-            pressures_kpa: take(&self.reading.pressures_kpa),
-            contact: e.contact,
-            forces_mn: take(&e.forces_mn),
-            wrench: Wrench {
-                fx_mn: e.wrench.fx_mn,
-                fy_mn: e.wrench.fy_mn,
-                tx_nmm: e.wrench.tx_nmm,
-                ty_nmm: e.wrench.ty_nmm,
-            },
-            deflection: Deflection {
-                dx_mm: e.deflection.dx_mm,
-                dy_mm: e.deflection.dy_mm,
-                thx_rad: e.deflection.thx_rad,
-                thy_rad: e.deflection.thy_rad,
-            },
-            tip_mm: e.tip_mm,
-            alarm: self.alarm,
-            status: status_word(e.status, self.faults),
             frames_dropped,
+            ..EstimateFrame::of_estimate(&self.reading, &self.estimate, n, self.faults, self.alarm)
         }
     }
 }
@@ -158,6 +139,7 @@ pub struct Device<S, U, A, L, const N: usize> {
     latch: AlarmLatch,
     link: Link<TX_QUEUE>,
     estimator: Option<Estimator<f32>>,
+    calibration_source: CalibrationSource,
     zeroing: AmbientZeroing<f32>,
     upload: UploadAssembler<CALIBRATION_BLOB_MAX>,
     config: DeviceConfig<N>,
@@ -211,51 +193,6 @@ pub fn load_calibration(blob: &[u8], n: usize) -> Result<Estimator<f32>, Calibra
     Estimator::new(calibration).map_err(CalibrationRefusal::Invalid)
 }
 
-/// Why the host's settings cannot be used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SettingsRefusal {
-    /// They fail the estimator's checks.
-    Invalid(estimator_core::SettingsError),
-    /// The alarm's clear margin is not finite, negative, or not below the
-    /// admissible radius (the alarm could then never clear).
-    ClearMargin,
-}
-
-impl core::fmt::Display for SettingsRefusal {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::Invalid(e) => write!(f, "{e}"),
-            Self::ClearMargin => f.write_str("alarm clear margin must be ≥ 0 and below the radius"),
-        }
-    }
-}
-
-/// The host's settings `s` as a device configured with `settings` and
-/// `alarm` takes them: its condition bound and clear cycles stay, which the
-/// host does not set. The host checks with this too before it sends.
-pub fn accept_settings(
-    s: &protocol::Settings,
-    settings: &Settings<f32>,
-    alarm: &AlarmConfig,
-) -> Result<(Settings<f32>, AlarmConfig), SettingsRefusal> {
-    let settings = Settings {
-        contact_threshold_mn: s.contact_threshold_mn,
-        lever_mm: s.lever_mm,
-        admissible_radius_mm: s.admissible_radius_mm,
-        max_condition: settings.max_condition,
-    };
-    settings.validate().map_err(SettingsRefusal::Invalid)?;
-    let margin = s.alarm_clear_margin_mm;
-    if !(margin.is_finite() && margin >= 0.0 && margin < settings.admissible_radius_mm) {
-        return Err(SettingsRefusal::ClearMargin);
-    }
-    let alarm = AlarmConfig {
-        clear_margin_mm: margin,
-        ..*alarm
-    };
-    Ok((settings, alarm))
-}
-
 /// The fault a sensor error stands for.
 fn sensor_fault<E: embedded_hal::i2c::Error>(error: &mprls::Error<E>) -> Fault {
     match error {
@@ -300,6 +237,7 @@ where
             latch: AlarmLatch::default(),
             link: Link::default(),
             estimator: None,
+            calibration_source: CalibrationSource::None,
             zeroing: AmbientZeroing::default(),
             upload: UploadAssembler::new(),
             config,
@@ -310,12 +248,17 @@ where
             reported: Fault::empty(),
         };
         match load_calibration(calibration, N) {
-            Ok(estimator) => device.estimator = Some(estimator),
+            Ok(estimator) => {
+                device.estimator = Some(estimator);
+                device.calibration_source = CalibrationSource::CompiledIn;
+            }
             Err(e) => device.log(
                 LogLevel::Error,
-                format_args!("default calibration refused: {e}"),
+                format_args!("compiled-in calibration refused: {e}"),
             ),
         }
+        // A host still listening from before a reset sees the restart.
+        device.hello();
         device
     }
 
@@ -409,10 +352,9 @@ where
             }
         };
         let verdict = estimate.alarm || !faults.is_empty();
-        let radius = self.config.settings.admissible_radius_mm;
         let alarm = self
             .latch
-            .update(verdict, estimate.tip_mm, radius, &self.config.alarm);
+            .update(verdict, estimate.tip_mm, &self.config.settings);
         self.output.set(alarm);
         let status = status_word(estimate.status, faults);
         if faults != self.reported {
@@ -471,21 +413,20 @@ where
     }
 
     /// Takes the host's settings, or refuses them whole with the reason.
-    fn apply_settings(&mut self, s: &protocol::Settings) {
-        let reply = match accept_settings(s, &self.config.settings, &self.config.alarm) {
-            Ok((settings, alarm)) => {
-                self.config.settings = settings;
-                self.config.alarm = alarm;
-                DeviceMessage::SettingsAck
+    fn apply_settings(&mut self, settings: &Settings<f32>) {
+        match settings.validate() {
+            Ok(()) => {
+                self.config.settings = *settings;
+                self.link.send(&DeviceMessage::SettingsAck);
+                self.send_state();
             }
             Err(refusal) => {
                 let mut detail = String::new();
                 // Truncated to fit: the reason's start says enough.
                 let _ = write!(Truncating(&mut detail), "{refusal}");
-                DeviceMessage::SettingsRefused { detail }
+                self.link.send(&DeviceMessage::SettingsRefused { detail });
             }
-        };
-        self.link.send(&reply);
+        }
     }
 
     fn commit_upload(&mut self) {
@@ -512,8 +453,11 @@ where
                     }
                 }
                 self.estimator = Some(estimator);
+                self.calibration_source = CalibrationSource::Uploaded;
                 self.log(LogLevel::Info, format_args!("calibration {id:08x} loaded"));
-                DeviceMessage::CalibrationAck { id }
+                self.link.send(&DeviceMessage::CalibrationAck { id });
+                self.send_state();
+                return;
             }
         };
         self.link.send(&reply);
@@ -522,13 +466,27 @@ where
     fn hello(&mut self) {
         let mut firmware_version = String::new();
         let _ = firmware_version.push_str(env!("CARGO_PKG_VERSION"));
-        let calibration_id = self.estimator.as_ref().map_or(0, |e| e.calibration().id);
-        self.link.send(&DeviceMessage::Hello {
+        self.link.send(&DeviceMessage::Hello(Hello {
             protocol_version: PROTOCOL_VERSION,
             firmware_version,
-            calibration_id,
+            calibration_id: self.calibration_id(),
             n_actuators: u8::try_from(N).unwrap_or(u8::MAX),
-        });
+        }));
+        self.send_state();
+    }
+
+    /// Tells the host what the device runs with.
+    fn send_state(&mut self) {
+        self.link.send(&DeviceMessage::State(DeviceState {
+            settings: self.config.settings,
+            calibration_id: self.calibration_id(),
+            calibration_source: self.calibration_source,
+            reset_cause: self.config.reset_cause,
+        }));
+    }
+
+    fn calibration_id(&self) -> u32 {
+        self.estimator.as_ref().map_or(0, |e| e.calibration().id)
     }
 
     /// Queues a log line for the host (truncated to fit).
@@ -550,11 +508,6 @@ where
     /// The configuration in use, with the host's last accepted settings.
     pub fn config(&self) -> &DeviceConfig<N> {
         &self.config
-    }
-
-    /// Whether frames are being sent.
-    pub fn is_streaming(&self) -> bool {
-        self.streaming
     }
 
     /// Messages the host did not take in time, since start.

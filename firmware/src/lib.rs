@@ -6,9 +6,8 @@
 //! - [`mprls`]: Honeywell MPRLS0025PA pressure sensors, six of them behind a
 //!   TCA9548A mux (via the `xca9548a` crate).
 //! - [`tmcl`]: the Trinamic TMCM-6214 pump controller's TMCL protocol.
-//! - [`fault`]: the device's faults and the names of every status bit.
 //! - [`device`]: the device loop: sample → estimate → alarm → frame.
-//! - [`alarm`]: the alarm latch with hysteresis, and its pins.
+//! - [`alarm`]: the alarm's pins (the latch is `estimator_core`'s).
 //! - [`link`]: framed messages to and from the host, never blocking.
 //!
 //! Nothing here blocks: every call is one bounded transfer or a poll that
@@ -20,7 +19,6 @@
 pub mod alarm;
 pub mod clock;
 pub mod device;
-pub mod fault;
 pub mod link;
 pub mod mprls;
 pub mod tmcl;

@@ -71,6 +71,10 @@ const WATCHDOG_TIMEOUT_MS: u32 = 100;
 /// by build.rs); an upload from the host replaces it until reset.
 static DEFAULT_CALIBRATION: &[u8] =
     include_bytes!(concat!(env!("OUT_DIR"), "/calibration.postcard"));
+/// The settings compiled in (`otosense flash` settings flags, checked by
+/// build.rs); the host's `SetSettings` replaces them until reset.
+const BOOT_SETTINGS: estimator_core::Settings<f32> =
+    include!(concat!(env!("OUT_DIR"), "/settings.rs"));
 const _: () = assert!(
     include!(concat!(env!("OUT_DIR"), "/calibration_actuators.rs")) == ACTUATORS,
     "the compiled-in calibration is for another number of actuators: set OTOSENSE_CALIBRATION"
@@ -119,7 +123,10 @@ fn main() -> ! {
         STEPS_PER_REV,
         MICROSTEPS,
     );
-    let config = DeviceConfig::new([syringe; ACTUATORS]);
+    let config = DeviceConfig {
+        settings: BOOT_SETTINGS,
+        ..DeviceConfig::new([syringe; ACTUATORS])
+    };
     let mut device = Device::new(sensors, pumps, output, config, DEFAULT_CALIBRATION);
 
     match found {

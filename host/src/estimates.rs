@@ -1,8 +1,7 @@
 //! The estimates file (INTERFACES.md §3.4): columns and fast row formatting,
 //! shared by `estimate` and the live logger.
 
-use estimator_core::Estimate;
-use firmware::fault::status_names;
+use protocol::{EstimateFrame, status::status_names};
 
 /// Decimals written per quantity: finer than any sensor resolves.
 const FORCE_DECIMALS: u32 = 3;
@@ -76,77 +75,47 @@ pub fn push_status(out: &mut Vec<u8>, word: u32) {
     }
 }
 
-/// One row of an estimates file, from an offline estimate or a device frame.
-#[derive(Debug, Clone, Copy)]
-pub struct Row<'a> {
-    /// Bit `i`: actuator `i + 1` in contact.
-    pub contact: u8,
-    /// Actuator forces (mN); NaN where unknown (its contact cell is then empty too).
-    pub forces_mn: &'a [f32],
-    /// `[fx mN, fy mN, tx N·mm, ty N·mm]`.
-    pub wrench: [f32; 4],
-    /// `[dx mm, dy mm, thx rad, thy rad]`.
-    pub deflection: [f32; 4],
-    /// Tip deflection (mm).
-    pub tip_mm: f32,
-    /// Alarm raised.
-    pub alarm: bool,
-    /// Status word: estimator flags in bits 0–15, device faults above.
-    pub status: u32,
-}
-
-impl<'a> Row<'a> {
-    /// The row of an estimate of `n` actuators.
-    pub fn of_estimate(e: &'a Estimate<f32>, n: usize) -> Self {
-        let (w, d) = (&e.wrench, &e.deflection);
-        Self {
-            contact: e.contact,
-            forces_mn: e.forces_mn.get(..n).unwrap_or(&[]),
-            wrench: [w.fx_mn, w.fy_mn, w.tx_nmm, w.ty_nmm],
-            deflection: [d.dx_mm, d.dy_mm, d.thx_rad, d.thy_rad],
-            tip_mm: e.tip_mm,
-            alarm: e.alarm,
-            status: u32::from(e.status.bits()),
-        }
-    }
-}
-
-/// Appends the cells after `t_s` (each preceded by a comma), in the order
-/// of [`header_columns`].
-pub fn push_row(out: &mut Vec<u8>, row: &Row) {
-    for (i, f) in row.forces_mn.iter().enumerate() {
+/// Appends the cells after `t_s` of `frame` (each preceded by a comma),
+/// in the order of [`header_columns`] for `n` actuators (cells a frame does
+/// not carry are empty). Returns where in `out` the alarm's digit is, so
+/// that a latch applied later (offline `estimate`) can set it.
+pub fn push_row(out: &mut Vec<u8>, frame: &EstimateFrame, n: usize) -> usize {
+    let force = |i: usize| frame.forces_mn.get(i).copied().unwrap_or(f32::NAN);
+    for i in 0..n {
         out.push(b',');
-        if f.is_finite() {
-            out.push(if row.contact & (1 << i) != 0 {
+        if force(i).is_finite() {
+            out.push(if frame.contact & (1 << i) != 0 {
                 b'1'
             } else {
                 b'0'
             });
         }
     }
-    for &f in row.forces_mn {
+    for i in 0..n {
         out.push(b',');
-        push_fixed(out, f64::from(f), FORCE_DECIMALS);
+        push_fixed(out, f64::from(force(i)), FORCE_DECIMALS);
     }
-    let [fx, fy, tx, ty] = row.wrench;
-    let [dx, dy, thx, thy] = row.deflection;
+    let (w, d) = (&frame.wrench, &frame.deflection);
     let cells = [
-        (fx, FORCE_DECIMALS),
-        (fy, FORCE_DECIMALS),
-        (tx, TORQUE_DECIMALS),
-        (ty, TORQUE_DECIMALS),
-        (dx, LENGTH_DECIMALS),
-        (dy, LENGTH_DECIMALS),
-        (thx.to_degrees(), ANGLE_DECIMALS),
-        (thy.to_degrees(), ANGLE_DECIMALS),
-        (row.tip_mm, LENGTH_DECIMALS),
+        (w.fx_mn, FORCE_DECIMALS),
+        (w.fy_mn, FORCE_DECIMALS),
+        (w.tx_nmm, TORQUE_DECIMALS),
+        (w.ty_nmm, TORQUE_DECIMALS),
+        (d.dx_mm, LENGTH_DECIMALS),
+        (d.dy_mm, LENGTH_DECIMALS),
+        (d.thx_rad.to_degrees(), ANGLE_DECIMALS),
+        (d.thy_rad.to_degrees(), ANGLE_DECIMALS),
+        (frame.tip_mm, LENGTH_DECIMALS),
     ];
     for (x, decimals) in cells {
         out.push(b',');
         push_fixed(out, f64::from(x), decimals);
     }
-    out.extend_from_slice(if row.alarm { b",1," } else { b",0," });
-    push_status(out, row.status);
+    out.push(b',');
+    let alarm_at = out.len();
+    out.extend_from_slice(if frame.alarm { b"1," } else { b"0," });
+    push_status(out, frame.status);
+    alarm_at
 }
 
 #[cfg(test)]

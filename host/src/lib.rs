@@ -6,6 +6,7 @@ pub mod calfile;
 pub mod cmd;
 pub mod error;
 pub mod estimates;
+pub mod flags;
 pub mod monitor;
 pub mod progress;
 pub mod pty;

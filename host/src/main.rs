@@ -3,11 +3,11 @@
 use std::{path::PathBuf, process::ExitCode, time::Duration};
 
 use clap::{CommandFactory, Parser, Subcommand, error::ErrorKind};
-use estimator_core::Geometry;
+use estimator_core::Settings;
 use otosense::{
-    calfile,
     cmd::{calibrate, demo, estimate, evaluate, flash, monitor, plot, settings, sim, upload},
     error::Result,
+    flags::{PortArgs, SettingsArgs},
 };
 
 /// Intrinsic force sensing for a fluid-driven soft robot: from actuator
@@ -53,10 +53,8 @@ enum Command {
         /// Where to write the estimates (CSV).
         #[arg(short = 'o', value_name = "ESTIMATES")]
         output: PathBuf,
-        /// Contact threshold for every actuator in mN (default: each one's
-        /// calibrated noise floor; 0 is the paper's rule).
-        #[arg(long, value_name = "X")]
-        contact_threshold_mn: Option<f64>,
+        #[command(flatten)]
+        settings: SettingsArgs,
         /// Ambient pressure from the trial's zero-volume start (auto), or as calibrated (off).
         #[arg(long, value_enum, default_value_t = estimate::Zero::Auto)]
         zero: estimate::Zero,
@@ -76,6 +74,10 @@ enum Command {
         /// forces (eq. 6) when the reference has none; default: the paper's robot.
         #[arg(long, value_name = "CALIBRATION")]
         calibration: Option<PathBuf>,
+        /// The lever of the reference tip (`--lever-mm`); the other settings
+        /// are `estimate`'s.
+        #[command(flatten)]
+        settings: SettingsArgs,
     },
 
     // At the rig: the device's link, its calibration and firmware, and figures.
@@ -86,14 +88,14 @@ enum Command {
                             0.5 s. Without a terminal on stdout, status lines are printed."
     )]
     Monitor {
-        /// Serial port or pseudo-terminal; default: the Teensy, found by USB id 16C0:0483.
-        #[arg(long, value_name = "PATH")]
-        port: Option<String>,
+        #[command(flatten)]
+        port: PortArgs,
         #[command(flatten)]
         watch: WatchArgs,
-        /// Baud rate (the Teensy's USB serial ignores it).
-        #[arg(long, value_name = "B", default_value_t = 115_200)]
-        baud: u32,
+        /// Upload this calibration on every connect and after every device
+        /// restart; until the device uses it, nothing is shown as safe.
+        #[arg(long, value_name = "CAL")]
+        calibration: Option<PathBuf>,
     },
     /// The device's calibration.
     Calibration {
@@ -102,35 +104,33 @@ enum Command {
     },
     /// Change the device's contact threshold and alarm, and wait for its answer.
     #[command(
-        allow_negative_numbers = true,
         after_help = "Settings not given take their defaults, not the device's current values. \
-                      They last until the device restarts; the defaults are compiled in."
+                      They last until the device restarts; `flash --calibration` compiles \
+                      settings in."
     )]
     Settings {
-        /// Contact threshold for every actuator, mN; default: each actuator's calibrated noise floor.
-        #[arg(long, value_name = "MN")]
-        contact_threshold_mn: Option<f32>,
-        /// Needle tip's distance beyond the robot's centre, mm.
-        #[arg(long, value_name = "MM", default_value_t = estimator_core::estimate::DEFAULT_LEVER_MM as f32)]
-        lever_mm: f32,
-        /// Tip deflection above which the alarm is raised, mm.
-        #[arg(long, value_name = "MM", default_value_t = estimator_core::estimate::DEFAULT_ADMISSIBLE_RADIUS_MM as f32)]
-        admissible_radius_mm: f32,
-        /// The alarm clears only this far inside the admissible radius, mm.
-        #[arg(long, value_name = "MM", default_value_t = firmware::alarm::AlarmConfig::DEFAULT.clear_margin_mm)]
-        clear_margin_mm: f32,
-        /// Serial port or pseudo-terminal; default: the Teensy, found by USB id.
-        #[arg(long, value_name = "PATH")]
-        port: Option<String>,
-        /// Baud rate (the Teensy's USB serial ignores it).
-        #[arg(long, value_name = "B", default_value_t = 115_200)]
-        baud: u32,
+        #[command(flatten)]
+        settings: SettingsArgs,
+        #[command(flatten)]
+        port: PortArgs,
     },
     /// Load firmware onto the Teensy 4.0 (built from this workspace if no HEX is given).
+    #[command(
+        after_help = "With --calibration, the calibration and the settings flags are compiled \
+                      into the firmware: they survive every reset."
+    )]
     Flash {
         /// Intel HEX file; default: build the firmware and convert it.
-        #[arg(value_name = "HEX")]
+        #[arg(value_name = "HEX", conflicts_with = "calibration")]
         hex: Option<PathBuf>,
+        /// Build the firmware with this calibration compiled in.
+        #[arg(long, value_name = "CAL")]
+        calibration: Option<PathBuf>,
+        /// Write the built HEX here and load nothing.
+        #[arg(long, value_name = "FILE.hex", conflicts_with = "hex")]
+        output: Option<PathBuf>,
+        #[command(flatten)]
+        settings: SettingsArgs,
         /// Seconds to wait for the Teensy's bootloader (press the button on the board).
         #[arg(long, value_name = "S", value_parser = seconds, default_value = "30")]
         wait: Duration,
@@ -168,6 +168,9 @@ enum Command {
         /// Figure size in pixels, WIDTHxHEIGHT; default: 1600 wide, 300 per row of panels.
         #[arg(long, value_name = "WxH", value_parser = pixels)]
         size: Option<(u32, u32)>,
+        /// The lever of the reference tip and the admissible radius drawn.
+        #[command(flatten)]
+        settings: SettingsArgs,
     },
 }
 
@@ -189,14 +192,15 @@ struct WatchArgs {
 }
 
 impl WatchArgs {
-    fn options(self, port: Option<String>, baud: u32) -> monitor::Options {
+    fn options(self, port: PortArgs) -> monitor::Options {
         monitor::Options {
-            port,
+            port: port.port,
             log: self.log,
             mcap: self.mcap,
             headless: self.headless,
             duration: self.duration,
-            baud,
+            baud: port.baud,
+            upload: None,
         }
     }
 }
@@ -223,9 +227,17 @@ struct RigArgs {
     #[arg(long, value_name = "N", default_value_t = 1)]
     seed: u64,
     /// Inject a fault: AT_S:WHAT[:UNTIL_S], WHAT = sensorN-missing | sensorN-busy |
-    /// sensorN-error | pump-silent | pump-refuse (repeatable).
+    /// sensorN-error | pump-silent | pump-refuse | device-reset (repeatable).
     #[arg(long = "fault", value_name = "SPEC")]
     faults: Vec<sim::FaultPlan>,
+    /// The robot outside the canal, its actuators swept 0 → max → 0 three
+    /// times (together, or one after another): a free-inflation
+    /// characterisation to record with `monitor --log` for `calibrate --inflation`.
+    #[arg(long, value_name = "HOW", num_args = 0..=1, default_missing_value = "together")]
+    free_inflation: Option<virtual_rig::Sweep>,
+    /// The device's settings at boot.
+    #[command(flatten)]
+    settings: SettingsArgs,
 }
 
 /// The sample robot, compiled in so that the rig runs from anywhere.
@@ -234,28 +246,37 @@ const SAMPLE_CALIBRATION: &str = include_str!("../../data/sample/calibration.tom
 impl RigArgs {
     fn options(
         self,
+        subcommand: &str,
         duration: Option<Duration>,
         truth: Option<PathBuf>,
     ) -> Result<sim::SimOptions> {
-        let calibration = match &self.calibration {
-            Some(path) => sim::load(path)?,
-            None => ::calfile::parse(SAMPLE_CALIBRATION)
-                .map_err(|e| {
-                    otosense::error::Error::Device(format!("the built-in calibration: {e}"))
-                })?
-                .calibration()
-                .clone(),
+        let script = virtual_rig::Script {
+            translation_mm: self.translation_mm,
+            rotation_deg: self.rotation_deg,
+            noise_kpa: self.noise_kpa,
+            offset_kpa: self.offset_kpa,
+            seed: self.seed,
+            free_inflation: self.free_inflation,
+            ..virtual_rig::Script::default()
+        };
+        if let Err(why) = script.validate() {
+            usage_error(subcommand, why.to_string());
+        }
+        let settings = settings_of(subcommand, &self.settings);
+        let (calibration, calibration_path) = match self.calibration {
+            Some(path) => (sim::load(&path)?, path),
+            None => {
+                let sample = PathBuf::from("data/sample/calibration.toml (built in)");
+                let parsed = ::calfile::parse(SAMPLE_CALIBRATION)
+                    .map_err(|e| otosense::error::Error::input(&sample, None, None, e))?;
+                (parsed.calibration().clone(), sample)
+            }
         };
         Ok(sim::SimOptions {
             calibration,
-            script: virtual_rig::Script {
-                translation_mm: self.translation_mm,
-                rotation_deg: self.rotation_deg,
-                noise_kpa: self.noise_kpa,
-                offset_kpa: self.offset_kpa,
-                seed: self.seed,
-                ..virtual_rig::Script::default()
-            },
+            calibration_path,
+            script,
+            settings,
             faults: self.faults,
             duration_s: duration.map(|d| d.as_secs_f64()),
             truth,
@@ -270,12 +291,8 @@ enum CalibrationCommand {
         /// Calibration written by `calibrate`.
         #[arg(value_name = "CAL")]
         calibration: PathBuf,
-        /// Serial port or pseudo-terminal; default: the Teensy, found by USB id.
-        #[arg(long, value_name = "PATH")]
-        port: Option<String>,
-        /// Baud rate (the Teensy's USB serial ignores it).
-        #[arg(long, value_name = "B", default_value_t = 115_200)]
-        baud: u32,
+        #[command(flatten)]
+        port: PortArgs,
     },
 }
 
@@ -286,6 +303,12 @@ fn usage_error(subcommand: &str, message: String) -> ! {
     cli.build();
     let mut command = cli.find_subcommand(subcommand).cloned().unwrap_or(cli);
     command.error(ErrorKind::ValueValidation, message).exit()
+}
+
+/// `subcommand`'s settings flags as a settings value, or its usage error.
+fn settings_of(subcommand: &str, args: &SettingsArgs) -> Settings<f32> {
+    args.settings()
+        .unwrap_or_else(|why| usage_error(subcommand, why))
 }
 
 /// A positive number of seconds.
@@ -319,85 +342,87 @@ fn run(cli: Cli) -> Result<()> {
             calibration,
             input,
             output,
-            contact_threshold_mn,
+            settings,
             zero,
-        } => estimate::run(&calibration, &input, &output, contact_threshold_mn, zero).map(drop),
+        } => {
+            let settings = settings_of("estimate", &settings);
+            estimate::run(&calibration, &input, &output, &settings, zero).map(drop)
+        }
         Command::Evaluate {
             estimates,
             reference,
             json,
             calibration,
+            settings,
         } => {
-            let started = std::time::Instant::now();
-            let geometry = match calibration {
-                Some(path) => calfile::read(&path)?.geometry().clone(),
-                None => Geometry::paper(),
-            };
-            let e = evaluate::evaluate(&estimates, &reference, &geometry)?;
-            if json {
-                println!("{}", serde_json::to_string(&e).unwrap_or_default());
-            } else {
-                print!("{}", evaluate::render(&e));
-            }
-            eprintln!(
-                "evaluate: {} rows, {} quantities, {:.2} s",
-                e.rows,
-                e.quantities.len(),
-                started.elapsed().as_secs_f64()
-            );
-            Ok(())
+            let settings = settings_of("evaluate", &settings);
+            evaluate::run(
+                &estimates,
+                &reference,
+                calibration.as_deref(),
+                &settings,
+                json,
+            )
         }
 
         // At the rig.
-        Command::Monitor { port, watch, baud } => monitor::run(&watch.options(port, baud)),
-        Command::Calibration {
-            command:
-                CalibrationCommand::Upload {
-                    calibration,
-                    port,
-                    baud,
-                },
-        } => upload::run(&calibration, port.as_deref(), baud),
-        Command::Settings {
-            contact_threshold_mn,
-            lever_mm,
-            admissible_radius_mm,
-            clear_margin_mm,
+        Command::Monitor {
             port,
-            baud,
-        } => {
-            let wanted = protocol::Settings {
-                contact_threshold_mn,
-                lever_mm,
-                admissible_radius_mm,
-                alarm_clear_margin_mm: clear_margin_mm,
-            };
-            if let Some(why) = settings::check(&wanted) {
-                usage_error(
-                    "settings",
-                    format!("the device would refuse these settings: {why}"),
-                );
-            }
-            settings::run(&wanted, port.as_deref(), baud)
+            watch,
+            calibration,
+        } => monitor::run(&monitor::Options {
+            upload: calibration,
+            ..watch.options(port)
+        }),
+        Command::Calibration {
+            command: CalibrationCommand::Upload { calibration, port },
+        } => upload::run(&calibration, port.port.as_deref(), port.baud),
+        Command::Settings { settings, port } => {
+            let wanted = settings_of("settings", &settings);
+            settings::run(&wanted, port.port.as_deref(), port.baud)
         }
-        Command::Flash { hex, wait } => flash::run(hex.as_deref(), wait),
+        Command::Flash {
+            hex,
+            calibration,
+            output,
+            settings,
+            wait,
+        } => {
+            let settings = settings_of("flash", &settings);
+            let image = match (hex, calibration) {
+                (Some(hex), _) => flash::Image::Hex(hex),
+                (None, calibration) => flash::Image::Build {
+                    calibration,
+                    settings,
+                },
+            };
+            flash::run(image, output.as_deref(), wait)
+        }
 
         // Without hardware.
         Command::Sim {
             rig,
             duration,
             truth,
-        } => sim::run(&rig.options(duration, truth)?),
-        // The demo's monitor gets the rig's pty; the baud is ignored there.
+        } => sim::run(&rig.options("sim", duration, truth)?),
         Command::Demo { rig, watch } => {
-            demo::run(rig.options(None, None)?, watch.options(None, 115_200))
+            let port = PortArgs {
+                port: None,
+                baud: 115_200,
+            };
+            // The demo's monitor gets the rig's pty; the baud is ignored there.
+            demo::run(rig.options("demo", None, None)?, watch.options(port))
         }
         Command::Plot {
             estimates,
             reference,
             output,
             size,
-        } => plot::run(&estimates, reference.as_deref(), &output, size),
+            settings,
+        } => {
+            let settings = settings_of("plot", &settings);
+            plot::run(&estimates, reference.as_deref(), &output, size, &settings)
+        }
     }
 }
 

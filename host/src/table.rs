@@ -3,6 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
+use estimator_core::tip_mm;
+use nalgebra::Vector4;
+
 use crate::error::{Error, Result};
 
 /// A CSV header: column names in file order.
@@ -195,6 +198,38 @@ impl Table {
                 format!("empty cell in column '{name}'"),
             )
         })
+    }
+
+    /// The reference tip deflection of every row, from the reference
+    /// deflection columns (`dx_mm`, `dy_mm`, `thx_deg`, `thy_deg`) with a
+    /// lever of `lever_mm`; `None` if a column is missing, an empty cell
+    /// where one of a row's is.
+    pub fn tip_from_deflection(&self, lever_mm: f64) -> Result<Option<Vec<Option<f64>>>> {
+        let mut fields = [0; 4];
+        for (f, name) in fields
+            .iter_mut()
+            .zip(["dx_mm", "dy_mm", "thx_deg", "thy_deg"])
+        {
+            match self.header.find(name) {
+                Some(i) => *f = i,
+                None => return Ok(None),
+            }
+        }
+        (0..self.rows.len())
+            .map(|r| {
+                let [dx, dy, thx, thy] = [
+                    self.cell(r, fields[0])?,
+                    self.cell(r, fields[1])?,
+                    self.cell(r, fields[2])?,
+                    self.cell(r, fields[3])?,
+                ];
+                Ok((|| {
+                    let u = Vector4::new(dx?, dy?, thx?.to_radians(), thy?.to_radians());
+                    Some(tip_mm(&u, lever_mm))
+                })())
+            })
+            .collect::<Result<_>>()
+            .map(Some)
     }
 }
 

@@ -128,7 +128,7 @@ pub fn frame(seq: u32, reading: &Reading<f32>, e: &Estimate<f32>, n: usize) -> D
         t_us: u64::from(seq) * 5_000,
         reading: *reading,
         estimate: *e,
-        faults: firmware::fault::Fault::empty(),
+        faults: protocol::status::Fault::empty(),
         alarm: e.alarm,
         sent: false,
     };

@@ -18,20 +18,25 @@
 //! ```
 #![no_std]
 
+mod convert;
 mod decoder;
 mod frame;
 mod message;
+mod reset;
 mod size;
+pub mod status;
 mod upload;
 
+pub use convert::per_actuator;
 pub use decoder::{Decoder, DecoderStats};
 pub use frame::{BufferTooSmall, FrameError, Message, decode, encode, encode_vec};
 pub use heapless;
 pub use message::{
-    CHUNK_MAX, Deflection, DeviceMessage, EstimateFrame, FIRMWARE_VERSION_MAX, HostMessage,
-    LOG_TEXT_MAX, LogLevel, MAX_ACTUATORS, MAX_CALIBRATION_BYTES, PerActuator, REFUSE_DETAIL_MAX,
-    RefuseReason, Settings, Wrench,
+    CHUNK_MAX, CalibrationSource, Deflection, DeviceMessage, DeviceState, EstimateFrame,
+    FIRMWARE_VERSION_MAX, Hello, HostMessage, LOG_TEXT_MAX, LogLevel, MAX_ACTUATORS,
+    MAX_CALIBRATION_BYTES, PerActuator, REFUSE_DETAIL_MAX, RefuseReason, Settings, Wrench,
 };
+pub use reset::ResetCause;
 pub use size::{
     CRC_LEN, MAX_DEVICE_FRAME_LEN, MAX_DEVICE_MESSAGE_LEN, MAX_FRAME_LEN, MAX_HOST_FRAME_LEN,
     MAX_HOST_MESSAGE_LEN,
@@ -41,4 +46,4 @@ pub use upload::{UploadAssembler, UploadError, UploadMessages, upload_messages};
 /// Version of this wire format, sent in [`DeviceMessage::Hello`]. Bumped by
 /// any change to the bytes of an existing message or to the set of messages;
 /// peers of different versions exchange only the hellos, whose layout is frozen.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;

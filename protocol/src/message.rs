@@ -5,6 +5,12 @@
 use heapless::{String, Vec};
 use serde::{Deserialize, Serialize};
 
+use crate::ResetCause;
+
+/// What the host may change at run time: the estimator's own settings
+/// value, in the device's precision.
+pub type Settings = estimator_core::Settings<f32>;
+
 /// Actuators a frame can carry: the paper's robot has 6, another may have up to 8.
 pub const MAX_ACTUATORS: usize = 8;
 /// Bytes of the firmware version string in [`DeviceMessage::Hello`].
@@ -25,19 +31,12 @@ pub type PerActuator = Vec<f32, MAX_ACTUATORS>;
 /// Device → host.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum DeviceMessage {
-    /// Who is talking. Sent when streaming starts and when asked. Its
+    /// Who is talking. Sent when streaming starts, when asked, and once at
+    /// boot (so that a host still listening sees the restart). Its
     /// discriminant (0) and layout never change, so that peers of different
-    /// versions can always read each other's version.
-    Hello {
-        /// The device's [`PROTOCOL_VERSION`](crate::PROTOCOL_VERSION).
-        protocol_version: u16,
-        /// Free text, e.g. `"0.1.0"`.
-        firmware_version: String<FIRMWARE_VERSION_MAX>,
-        /// Id of the calibration in use (0: none).
-        calibration_id: u32,
-        /// Actuators the device reads.
-        n_actuators: u8,
-    },
+    /// versions can always read each other's version. [`DeviceMessage::State`]
+    /// follows it.
+    Hello(Hello),
     /// One estimator cycle.
     Estimate(EstimateFrame),
     /// The set of active device faults changed.
@@ -82,6 +81,46 @@ pub enum DeviceMessage {
         /// Why, e.g. `"lever must be a finite number ≥ 0 mm"`.
         detail: String<REFUSE_DETAIL_MAX>,
     },
+    /// What the device runs with: sent after every [`DeviceMessage::Hello`]
+    /// and whenever it changes (settings or calibration accepted).
+    State(DeviceState),
+}
+
+/// The frozen hello (see [`DeviceMessage::Hello`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Hello {
+    /// The device's [`PROTOCOL_VERSION`](crate::PROTOCOL_VERSION).
+    pub protocol_version: u16,
+    /// Free text, e.g. `"0.1.0"`.
+    pub firmware_version: String<FIRMWARE_VERSION_MAX>,
+    /// Id of the calibration in use (0: none).
+    pub calibration_id: u32,
+    /// Actuators the device reads.
+    pub n_actuators: u8,
+}
+
+/// The settings and calibration a device runs with, and why it last started.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DeviceState {
+    /// The settings in use (the host draws and logs with these).
+    pub settings: Settings,
+    /// Id of the calibration in use (0: none).
+    pub calibration_id: u32,
+    /// Where that calibration came from.
+    pub calibration_source: CalibrationSource,
+    /// Why the device last started.
+    pub reset_cause: ResetCause,
+}
+
+/// Where the calibration in use came from: an uploaded one is lost on reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum CalibrationSource {
+    /// None is usable: the device estimates nothing and keeps the alarm raised.
+    None,
+    /// Compiled into the firmware: survives every reset.
+    CompiledIn,
+    /// Uploaded since boot: gone at the next reset.
+    Uploaded,
 }
 
 /// Host → device.
@@ -173,19 +212,6 @@ pub struct Deflection {
     pub thx_rad: f32,
     /// Rotation about y, rad.
     pub thy_rad: f32,
-}
-
-/// What the host may change at run time.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Settings {
-    /// Contact threshold, mN; `None`: each actuator's calibrated noise floor.
-    pub contact_threshold_mn: Option<f32>,
-    /// Lever from the robot's centre to the target, mm.
-    pub lever_mm: f32,
-    /// Tip deflection beyond which the alarm is raised, mm.
-    pub admissible_radius_mm: f32,
-    /// Hysteresis: the alarm clears below `admissible_radius_mm - alarm_clear_margin_mm`.
-    pub alarm_clear_margin_mm: f32,
 }
 
 /// Severity of a [`DeviceMessage::Log`] line.

@@ -20,6 +20,7 @@ pub const MAX_DEVICE_MESSAGE_LEN: usize = max(&[
     SETTINGS_ACK,
     PONG,
     SETTINGS_REFUSED,
+    STATE,
 ]);
 /// Longest postcard encoding of a [`HostMessage`](crate::HostMessage): a `CalibrationChunk`.
 pub const MAX_HOST_MESSAGE_LEN: usize = max(&[
@@ -105,6 +106,7 @@ const CAL_REFUSED: usize = TAG + REFUSE_REASON;
 const SETTINGS_ACK: usize = TAG;
 const PONG: usize = TAG + U32;
 const SETTINGS_REFUSED: usize = TAG + vec(REFUSE_DETAIL_MAX, U8);
+const STATE: usize = TAG + SETTINGS + U32 + TAG + TAG;
 
 const H_HELLO: usize = TAG;
 const PING: usize = TAG + U32;

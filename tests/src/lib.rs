@@ -40,9 +40,14 @@ pub fn estimate_and_evaluate(
 ) -> evaluate::Evaluation {
     let input = sample(&format!("{trial}.csv.gz"));
     let output = dir.join(format!("{trial}.estimates.csv"));
-    estimate::run(calibration, &input, &output, threshold_mn, zero).expect("estimate");
+    let settings = estimator_core::Settings {
+        contact_threshold_mn: threshold_mn.map(|t| t as f32),
+        ..estimator_core::Settings::default()
+    };
+    estimate::run(calibration, &input, &output, &settings, zero).expect("estimate");
     let geometry = estimator_core::Geometry::paper();
-    evaluate::evaluate(&output, &input, &geometry).expect("evaluate")
+    let lever_mm = f64::from(settings.lever_mm);
+    evaluate::evaluate(&output, &input, &geometry, lever_mm).expect("evaluate")
 }
 
 /// The `otosense` binary of this build (built first if it is not there:

@@ -2,7 +2,8 @@
 //! simulated sensors, mux and pump controller (issue 3).
 
 use estimator_core::{Calibration, Estimator, Reading, Settings, Status, zeroing::AmbientZeroing};
-use firmware::{Cycle, fault::Fault};
+use firmware::Cycle;
+use protocol::{CalibrationSource, DeviceState, status::Fault};
 use protocol::{Decoder, DeviceMessage, EstimateFrame, HostMessage, MAX_DEVICE_FRAME_LEN};
 use system_tests::sample;
 use virtual_rig::{MemoryPort, Rig, Script};
@@ -63,7 +64,7 @@ fn frames_carry_exactly_what_the_core_estimates() {
     assert!(
         matches!(
             messages.first(),
-            Some(DeviceMessage::Hello { n_actuators: 6, .. })
+            Some(DeviceMessage::Hello(protocol::Hello { n_actuators: 6, .. }))
         ),
         "{:?}",
         messages.first()
@@ -427,7 +428,7 @@ fn calibration_upload_and_settings() {
             contact_threshold_mn: Some(0.0),
             lever_mm: 10.0,
             admissible_radius_mm: 1.2,
-            alarm_clear_margin_mm: 0.1,
+            clear_margin_mm: 0.1,
         }),
     );
     send(
@@ -436,7 +437,7 @@ fn calibration_upload_and_settings() {
             contact_threshold_mn: Some(f32::NAN),
             lever_mm: 10.0,
             admissible_radius_mm: 1.2,
-            alarm_clear_margin_mm: 0.1,
+            clear_margin_mm: 0.1,
         }),
     );
     send(&host, &HostMessage::Ping { nonce: 42 });
@@ -447,15 +448,31 @@ fn calibration_upload_and_settings() {
         .iter()
         .filter(|m| !matches!(m, DeviceMessage::Estimate(_) | DeviceMessage::Fault { .. }))
         .collect();
+    // At boot: who it is, and what it runs with (the compiled-in calibration).
     assert!(
-        matches!(replies[0], DeviceMessage::Log { text, t_us, .. } if text.contains("00c0ffee loaded") && *t_us > 0),
+        matches!(replies[0], DeviceMessage::Hello(h) if h.calibration_id == cal.id),
         "{replies:?}"
     );
     assert!(
-        matches!(replies[1], DeviceMessage::CalibrationAck { id: 0xC0FFEE }),
+        matches!(replies[1], DeviceMessage::State(s) if s.calibration_source == CalibrationSource::CompiledIn
+            && s.reset_cause == protocol::ResetCause::PowerOn
+            && *s == DeviceState { settings: Settings::default(), ..*s }),
         "{replies:?}"
     );
-    match replies[2] {
+    assert!(
+        matches!(replies[2], DeviceMessage::Log { text, t_us, .. } if text.contains("00c0ffee loaded") && *t_us > 0),
+        "{replies:?}"
+    );
+    assert!(
+        matches!(replies[3], DeviceMessage::CalibrationAck { id: 0xC0FFEE }),
+        "{replies:?}"
+    );
+    assert!(
+        matches!(replies[4], DeviceMessage::State(s) if s.calibration_id == 0xC0FFEE
+            && s.calibration_source == CalibrationSource::Uploaded),
+        "{replies:?}"
+    );
+    match replies[5] {
         DeviceMessage::CalibrationRefused {
             reason: protocol::RefuseReason::InvalidCalibration(why),
         } => {
@@ -463,19 +480,23 @@ fn calibration_upload_and_settings() {
         }
         other => panic!("{other:?}"),
     }
-    assert!(matches!(replies[3], DeviceMessage::SettingsAck));
+    assert!(matches!(replies[6], DeviceMessage::SettingsAck));
     assert!(
-        matches!(replies[4], DeviceMessage::SettingsRefused { detail } if detail.contains("contact threshold")),
+        matches!(replies[7], DeviceMessage::State(s) if s.settings.lever_mm == 10.0),
+        "the device reports the settings it now runs with: {replies:?}"
+    );
+    assert!(
+        matches!(replies[8], DeviceMessage::SettingsRefused { detail } if detail.contains("contact threshold")),
         "{replies:?}"
     );
-    assert!(matches!(replies[5], DeviceMessage::Pong { nonce: 42 }));
+    assert!(matches!(replies[9], DeviceMessage::Pong { nonce: 42 }));
     let config = rig.device().config();
     assert_eq!(
         (
             config.settings.contact_threshold_mn,
             config.settings.lever_mm,
             config.settings.admissible_radius_mm,
-            config.alarm.clear_margin_mm
+            config.settings.clear_margin_mm
         ),
         (Some(0.0), 10.0, 1.2, 0.1),
         "the accepted settings in use, untouched by the refused ones"

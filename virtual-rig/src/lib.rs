@@ -17,5 +17,5 @@ pub mod rig;
 pub mod sensors;
 
 pub use parts::{MemoryPort, SimPin, SimTime};
-pub use plant::{Plant, Script, TruthSample};
+pub use plant::{Plant, Script, Sweep, TruthSample};
 pub use rig::{Injector, Rig};

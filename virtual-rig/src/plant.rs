@@ -6,10 +6,15 @@
 //! lumen then moves the robot by a deflection `u(t)`, so each actuator is
 //! compressed by `q = Hᵀu` and pushes `f = preload + k(V)·q` (never pulls);
 //! its pressure is `ambient + P_int(V) + f / a(V)` plus sensor noise.
+//!
+//! Out of the canal ([`Script::free_inflation`]) nothing touches the
+//! actuators: they are swept 0 → max → 0 [`SWEEPS`] times, all together or
+//! one after another, and read `ambient + P_int(V)` plus noise — the
+//! free-inflation characterisation, recorded as the rig would.
 
 use std::f64::consts::TAU;
 
-use estimator_core::{Estimator, MAX_ACTUATORS, estimate::DEFAULT_LEVER_MM, tip_mm};
+use estimator_core::{Estimator, MAX_ACTUATORS, tip_mm};
 use nalgebra::Vector4;
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, Normal};
@@ -35,6 +40,66 @@ pub struct Script {
     pub offset_kpa: f64,
     /// Seed of the noise and of the motion's phases.
     pub seed: u64,
+    /// Out of the canal, sweeping the actuators (after `rest_s` at zero
+    /// volume); `None`: deployed in the lumen.
+    pub free_inflation: Option<Sweep>,
+}
+
+/// How a free-inflation run sweeps the actuators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sweep {
+    /// All at once.
+    Together,
+    /// One after another, the others at zero volume.
+    InTurn,
+}
+
+/// Sweeps 0 → max → 0 per actuator in a free-inflation run.
+pub const SWEEPS: usize = 3;
+/// Seconds of one sweep (up and down): about 190 µL/s for the paper's
+/// 760 µL, a pace a syringe pump keeps easily.
+pub const SWEEP_S: f64 = 8.0;
+
+impl std::str::FromStr for Sweep {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "together" => Ok(Self::Together),
+            "in-turn" => Ok(Self::InTurn),
+            _ => Err(format!("'{s}': expected together or in-turn")),
+        }
+    }
+}
+
+impl Script {
+    /// Checks the numbers: finite, noise and inflation time not negative.
+    pub fn validate(&self) -> Result<(), &'static str> {
+        let values = [
+            self.rest_s,
+            self.inflate_s,
+            self.deployed_fraction,
+            self.preload_mn,
+            self.translation_mm,
+            self.rotation_deg,
+            self.noise_kpa,
+            self.offset_kpa,
+        ];
+        if !values.iter().all(|x| x.is_finite()) || self.noise_kpa < 0.0 || self.inflate_s < 0.0 {
+            return Err("the script's numbers must be finite, noise and inflation time ≥ 0");
+        }
+        Ok(())
+    }
+
+    /// How long a free-inflation run of `n` actuators takes (s), or `None`
+    /// in the canal.
+    pub fn free_inflation_s(&self, n: usize) -> Option<f64> {
+        let sweeps = match self.free_inflation? {
+            Sweep::Together => SWEEPS,
+            Sweep::InTurn => SWEEPS * n,
+        };
+        Some(self.rest_s + sweeps as f64 * SWEEP_S)
+    }
 }
 
 impl Default for Script {
@@ -51,6 +116,7 @@ impl Default for Script {
             noise_kpa: 0.1,
             offset_kpa: 0.0,
             seed: 1,
+            free_inflation: None,
         }
     }
 }
@@ -66,8 +132,14 @@ pub struct TruthSample {
     pub wrench: [f64; 4],
     /// `[dx mm, dy mm, thx rad, thy rad]`.
     pub deflection: [f64; 4],
-    /// Needle-tip deflection (mm).
-    pub tip_mm: f64,
+}
+
+impl TruthSample {
+    /// The true needle-tip deflection with a lever of `lever_mm` (the
+    /// device's setting: the truth is judged by the rule the device runs).
+    pub fn tip_mm(&self, lever_mm: f64) -> f64 {
+        tip_mm(&Vector4::from(self.deflection), lever_mm)
+    }
 }
 
 /// The robot, its script and its sensors' noise.
@@ -151,8 +223,39 @@ impl Plant {
         })
     }
 
+    /// Actuator `i`'s volume in a free-inflation run at `t_s`: a triangle
+    /// 0 → max → 0 per sweep, its turn or everyone's.
+    fn swept_ul(&self, sweep: Sweep, i: usize, t_s: f64) -> f64 {
+        let Some(a) = self.truth.calibration().actuators.get(i) else {
+            return 0.0;
+        };
+        let since = t_s - self.script.rest_s;
+        let (start, sweeps) = match sweep {
+            Sweep::Together => (0.0, SWEEPS),
+            Sweep::InTurn => ((i * SWEEPS) as f64 * SWEEP_S, SWEEPS),
+        };
+        let into = since - start;
+        if !(into > 0.0 && into < sweeps as f64 * SWEEP_S) {
+            return 0.0;
+        }
+        let phase = (into / SWEEP_S).fract();
+        a.max_volume_ul * (1.0 - (2.0 * phase - 1.0).abs())
+    }
+
     /// The true state at `t_s`.
     pub fn truth(&self, t_s: f64) -> TruthSample {
+        if let Some(sweep) = self.script.free_inflation {
+            let mut volumes_ul = [0.0; MAX_ACTUATORS];
+            for (i, v) in volumes_ul.iter_mut().enumerate().take(self.len()) {
+                *v = self.swept_ul(sweep, i, t_s);
+            }
+            return TruthSample {
+                volumes_ul,
+                forces_mn: [0.0; MAX_ACTUATORS],
+                wrench: [0.0; 4],
+                deflection: [0.0; 4],
+            };
+        }
         let s = self.inflation(t_s);
         let u = self.deflection(t_s);
         let geometry = self.truth.geometry();
@@ -177,7 +280,6 @@ impl Plant {
             forces_mn,
             wrench: [w[0], w[1], w[2] * 1e-3, w[3] * 1e-3],
             deflection: [u[0], u[1], u[2], u[3]],
-            tip_mm: tip_mm(&u, DEFAULT_LEVER_MM),
         }
     }
 

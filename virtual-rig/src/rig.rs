@@ -14,6 +14,7 @@ use firmware::{
     mprls::{self, Mprls},
     tmcl::SyringeGeometry,
 };
+use protocol::ResetCause;
 use xca9548a::{I2cSlave, SlaveAddr, Xca9548a};
 
 use crate::{
@@ -52,9 +53,15 @@ impl Injector {
     }
 }
 
+type SimDevice<const N: usize> = Device<Sensor, SimTmcm, SimPin, SimPin, N>;
+
 /// A robot of `N` actuators on the virtual rig.
 pub struct Rig<const N: usize> {
-    device: Device<Sensor, SimTmcm, SimPin, SimPin, N>,
+    /// Always `Some` but for the moment of a restart.
+    device: Option<SimDevice<N>>,
+    /// What the device boots with: its configuration and calibration blob
+    /// (the firmware's compiled-in ones).
+    boot: (DeviceConfig<N>, Vec<u8>),
     time: SimTime,
     plant: Rc<RefCell<Plant>>,
     injector: Injector,
@@ -72,20 +79,7 @@ impl<const N: usize> Rig<N> {
         script: Script,
         config: impl FnOnce(&mut DeviceConfig<N>),
     ) -> Result<Self, String> {
-        let values = [
-            script.rest_s,
-            script.inflate_s,
-            script.deployed_fraction,
-            script.preload_mn,
-            script.translation_mm,
-            script.rotation_deg,
-            script.noise_kpa,
-            script.offset_kpa,
-        ];
-        if !values.iter().all(|x| x.is_finite()) || script.noise_kpa < 0.0 || script.inflate_s < 0.0
-        {
-            return Err("the script's numbers must be finite, noise and inflation time ≥ 0".into());
-        }
+        script.validate()?;
         let truth = Estimator::new(truth).map_err(|e| format!("the rig's robot: {e}"))?;
         if truth.len() != N {
             return Err(format!(
@@ -131,7 +125,8 @@ impl<const N: usize> Rig<N> {
         let output = AlarmOutput::new(alarm_pin.clone(), led.clone(), true);
         let device = Device::new(sensors, tmcm, output, device_config, &blob);
         Ok(Self {
-            device,
+            device: Some(device),
+            boot: (device_config, blob),
             time,
             plant,
             injector,
@@ -145,7 +140,23 @@ impl<const N: usize> Rig<N> {
         &mut self,
         host: &mut P,
     ) -> Option<Cycle> {
-        self.device.poll(&self.time, host)
+        self.device.as_mut()?.poll(&self.time, host)
+    }
+
+    /// Restarts the device as a watchdog reset would: everything it learnt
+    /// since boot (uploaded calibration, settings, ambient, the stream) is
+    /// lost; it boots again with its compiled-in calibration and settings,
+    /// reporting the watchdog as the cause. The parts keep their state.
+    pub fn reset_device(&mut self) {
+        if let Some(device) = self.device.take() {
+            let (sensors, tmcm, output) = device.release();
+            let (config, blob) = &self.boot;
+            let config = DeviceConfig {
+                reset_cause: ResetCause::Watchdog,
+                ..*config
+            };
+            self.device = Some(Device::new(sensors, tmcm, output, config, blob));
+        }
     }
 
     /// Runs the device loop for `duration_us`, polling every `step_us`.
@@ -190,7 +201,9 @@ impl<const N: usize> Rig<N> {
     }
 
     /// The device under test.
-    pub fn device(&self) -> &Device<Sensor, SimTmcm, SimPin, SimPin, N> {
-        &self.device
+    pub fn device(&self) -> &SimDevice<N> {
+        self.device
+            .as_ref()
+            .expect("the device is absent only inside reset_device")
     }
 }

@@ -33,7 +33,6 @@ pub struct SplineFit {
     h: f64,
     ata: SMatrix<f64, MAX_BASIS, MAX_BASIS>,
     aty: SVector<f64, MAX_BASIS>,
-    count: usize,
 }
 
 /// A fitted spline.
@@ -55,7 +54,6 @@ impl SplineFit {
             h: (x1 - x0) / segments as f64,
             ata: SMatrix::zeros(),
             aty: SVector::zeros(),
-            count: 0,
         })
     }
 
@@ -68,19 +66,6 @@ impl SplineFit {
             }
             self.aty[j + r] += br * y;
         }
-        self.count += 1;
-    }
-
-    /// Adds every sample of another fit of the same shape.
-    pub fn merge(&mut self, other: &SplineFit) {
-        self.ata += other.ata;
-        self.aty += other.aty;
-        self.count += other.count;
-    }
-
-    /// Samples added so far.
-    pub fn count(&self) -> usize {
-        self.count
     }
 
     /// Solves for the coefficients. A tiny ridge keeps knots without data

@@ -1,12 +1,13 @@
-//! `otosense evaluate`: estimates against a trial's reference (INTERFACES.md §4).
+//! `otosense evaluate`: estimates against a trial's reference (docs/interfaces.md, `evaluate`).
 
-use std::{collections::BTreeMap, path::Path};
+use std::{collections::BTreeMap, io::Write, path::Path};
 
-use estimator_core::{Geometry, tip_mm};
+use estimator_core::{Geometry, Settings};
 use nalgebra::Vector4;
 use serde::Serialize;
 
 use crate::{
+    calfile,
     error::{Error, Result},
     table::Table,
 };
@@ -69,97 +70,140 @@ fn stats(errors: &[f64]) -> MeanError {
     }
 }
 
+/// The two files, row by row.
+struct Pair<'a> {
+    est: Table,
+    refr: Table,
+    estimates: &'a Path,
+    rows: usize,
+}
+
+impl Pair<'_> {
+    /// Reads both and checks that they are the same rows (same `t_s`).
+    fn read<'a>(estimates: &'a Path, reference: &Path) -> Result<Pair<'a>> {
+        let est = Table::read(estimates)?;
+        let refr = Table::read(reference)?;
+        if est.rows.len() != refr.rows.len() {
+            let message = format!(
+                "{} rows, but the reference {} has {}",
+                est.rows.len(),
+                reference.display(),
+                refr.rows.len()
+            );
+            return Err(Error::input(estimates, None, None, message));
+        }
+        let (et, rt) = (est.header.require("t_s")?, refr.header.require("t_s")?);
+        for row in 0..est.rows.len() {
+            let (a, b) = (est.number(row, et)?, refr.number(row, rt)?);
+            if (a - b).abs() > 1e-6 * a.abs().max(1.0) {
+                let line = est.rows.get(row).map(|r| r.0);
+                let message = format!("t_s {a} does not match the reference's {b} on the same row");
+                return Err(Error::input(estimates, line, Some(et as u64 + 1), message));
+            }
+        }
+        let rows = est.rows.len();
+        Ok(Pair {
+            est,
+            refr,
+            estimates,
+            rows,
+        })
+    }
+
+    /// A column of `table`, if it has one; empty cells are `None`.
+    fn column(&self, table: &Table, name: &str) -> Result<Option<Vec<Option<f64>>>> {
+        let Some(field) = table.header.find(name) else {
+            return Ok(None);
+        };
+        (0..self.rows)
+            .map(|r| table.cell(r, field))
+            .collect::<Result<_>>()
+            .map(Some)
+    }
+
+    /// A column the estimates must have.
+    fn estimated(&self, name: &str) -> Result<Vec<Option<f64>>> {
+        self.column(&self.est, name)?.ok_or_else(|| {
+            Error::input(
+                self.estimates,
+                Some(1),
+                None,
+                format!("missing column '{name}'"),
+            )
+        })
+    }
+
+    /// A reference column, if the reference has it.
+    fn reference(&self, name: &str) -> Result<Option<Vec<Option<f64>>>> {
+        self.column(&self.refr, name)
+    }
+
+    /// The reference actuator forces of `n` actuators, and whether they are
+    /// the reference's own (else eq. 6's split of its wrench); none at all
+    /// if it has neither.
+    fn reference_forces(&self, geometry: &Geometry<f64>) -> Result<(Vec<Vec<Option<f64>>>, bool)> {
+        let mut forces = Vec::new();
+        for i in 1..=geometry.len() {
+            match self.reference(&format!("f{i}_mn"))? {
+                Some(f) => forces.push(f),
+                None => break,
+            }
+        }
+        if !forces.is_empty() {
+            return Ok((forces, true));
+        }
+        let wrench: Option<Vec<_>> = TASK[..4]
+            .iter()
+            .map(|q| self.reference(q))
+            .collect::<Result<_>>()?;
+        let Some(w) = wrench else {
+            return Ok((forces, true));
+        };
+        let mut forces = vec![vec![None; self.rows]; geometry.len()];
+        for r in 0..self.rows {
+            let cell = |q: usize, scale: f64| w[q][r].map(|x| x * scale);
+            let (Some(fx), Some(fy), Some(tx), Some(ty)) =
+                (cell(0, 1.0), cell(1, 1.0), cell(2, 1e3), cell(3, 1e3))
+            else {
+                continue;
+            };
+            if let Some(f) = geometry.min_norm_forces(&Vector4::new(fx, fy, tx, ty)) {
+                for (col, fi) in forces.iter_mut().zip(f) {
+                    col[r] = Some(fi);
+                }
+            }
+        }
+        Ok((forces, false))
+    }
+}
+
+/// Absolute errors of the rows where both are known.
+fn errors(e: &[Option<f64>], r: &[Option<f64>]) -> Vec<f64> {
+    e.iter()
+        .zip(r)
+        .filter_map(|(e, r)| Some((e.as_ref()? - r.as_ref()?).abs()))
+        .collect()
+}
+
 /// Compares `estimates` with `reference` row by row; `geometry` splits a
-/// reference wrench into actuator forces when the reference has none.
+/// reference wrench into actuator forces when the reference has none, and
+/// the reference tip takes `lever_mm`.
 pub fn evaluate(
     estimates: &Path,
     reference: &Path,
     geometry: &Geometry<f64>,
+    lever_mm: f64,
 ) -> Result<Evaluation> {
-    let est = Table::read(estimates)?;
-    let refr = Table::read(reference)?;
-    if est.rows.len() != refr.rows.len() {
-        let message = format!(
-            "{} rows, but the reference {} has {}",
-            est.rows.len(),
-            reference.display(),
-            refr.rows.len()
-        );
-        return Err(Error::input(estimates, None, None, message));
-    }
-    let (et, rt) = (est.header.require("t_s")?, refr.header.require("t_s")?);
-    for row in 0..est.rows.len() {
-        let (a, b) = (est.number(row, et)?, refr.number(row, rt)?);
-        if (a - b).abs() > 1e-6 * a.abs().max(1.0) {
-            let line = est.rows.get(row).map(|r| r.0);
-            let message = format!("t_s {a} does not match the reference's {b} on the same row");
-            return Err(Error::input(estimates, line, Some(et as u64 + 1), message));
-        }
-    }
-    let rows = est.rows.len();
-    let column = |table: &Table, name: &str| -> Result<Option<Vec<Option<f64>>>> {
-        let Some(field) = table.header.find(name) else {
-            return Ok(None);
-        };
-        (0..rows)
-            .map(|r| table.cell(r, field))
-            .collect::<Result<_>>()
-            .map(Some)
-    };
-    let required = |name: &str| -> Result<Vec<Option<f64>>> {
-        column(&est, name)?.ok_or_else(|| {
-            Error::input(estimates, Some(1), None, format!("missing column '{name}'"))
-        })
-    };
-    let compare = |e: &[Option<f64>], r: &[Option<f64>]| {
-        let errors: Vec<f64> = e
-            .iter()
-            .zip(r)
-            .filter_map(|(e, r)| Some((e.as_ref()? - r.as_ref()?).abs()))
-            .collect();
-        stats(&errors)
-    };
-
+    let pair = Pair::read(estimates, reference)?;
     let mut quantities = BTreeMap::new();
-    let n = geometry.len();
-    let mut reference_forces: Vec<Vec<Option<f64>>> = Vec::new();
-    let mut direct = true;
-    for i in 1..=n {
-        match column(&refr, &format!("f{i}_mn"))? {
-            Some(f) => reference_forces.push(f),
-            None => break,
-        }
-    }
-    if reference_forces.is_empty() {
-        let wrench: Option<Vec<_>> = TASK[..4]
-            .iter()
-            .map(|q| column(&refr, q))
-            .collect::<Result<_>>()?;
-        if let Some(w) = wrench {
-            direct = false;
-            reference_forces = vec![vec![None; rows]; n];
-            for r in 0..rows {
-                let cell = |q: usize, scale: f64| w[q][r].map(|x| x * scale);
-                let (Some(fx), Some(fy), Some(tx), Some(ty)) =
-                    (cell(0, 1.0), cell(1, 1.0), cell(2, 1e3), cell(3, 1e3))
-                else {
-                    continue;
-                };
-                if let Some(f) = geometry.min_norm_forces(&Vector4::new(fx, fy, tx, ty)) {
-                    for (col, fi) in reference_forces.iter_mut().zip(f) {
-                        col[r] = Some(fi);
-                    }
-                }
-            }
-        }
-    }
+    let (reference_forces, direct) = pair.reference_forces(geometry)?;
     let (mut right, mut total) = (0usize, 0usize);
     for (i, reference) in reference_forces.iter().enumerate() {
         let name = format!("f{}_mn", i + 1);
-        let estimate = required(&name)?;
-        quantities.insert(name, compare(&estimate, reference));
+        let estimate = pair.estimated(&name)?;
+        quantities.insert(name, stats(&errors(&estimate, reference)));
         if direct {
-            let contact = required(&format!("c{}", i + 1))?;
+            let contact = pair.estimated(&format!("c{}", i + 1))?;
             for (c, f) in contact.iter().zip(reference) {
                 if let (Some(c), Some(f)) = (c, f) {
                     total += 1;
@@ -169,38 +213,19 @@ pub fn evaluate(
         }
     }
     for q in TASK {
-        if let Some(reference) = column(&refr, q)? {
-            quantities.insert(q.to_string(), compare(&required(q)?, &reference));
+        if let Some(reference) = pair.reference(q)? {
+            let e = errors(&pair.estimated(q)?, &reference);
+            quantities.insert(q.to_string(), stats(&e));
         }
     }
-    let deflection: Option<Vec<_>> = TASK[4..]
-        .iter()
-        .map(|q| column(&refr, q))
-        .collect::<Result<_>>()?;
-    let tip = match deflection {
-        Some(d) => {
-            let estimated = required("tip_mm")?;
-            let reference: Vec<Option<f64>> = (0..rows)
-                .map(|r| {
-                    let u = Vector4::new(
-                        d[0][r]?,
-                        d[1][r]?,
-                        d[2][r]?.to_radians(),
-                        d[3][r]?.to_radians(),
-                    );
-                    Some(tip_mm(&u, estimator_core::estimate::DEFAULT_LEVER_MM))
-                })
-                .collect();
-            let e = compare(&estimated, &reference);
-            let max = estimated
-                .iter()
-                .zip(&reference)
-                .filter_map(|(e, r)| Some((e.as_ref()? - r.as_ref()?).abs()))
-                .fold(0.0, f64::max);
+    let tip = match pair.refr.tip_from_deflection(lever_mm)? {
+        Some(reference) => {
+            let e = errors(&pair.estimated("tip_mm")?, &reference);
+            let s = stats(&e);
             Some(TipError {
-                mae: e.mae,
-                sd: e.sd,
-                max,
+                mae: s.mae,
+                sd: s.sd,
+                max: e.iter().copied().fold(0.0, f64::max),
             })
         }
         None => None,
@@ -210,8 +235,46 @@ pub fn evaluate(
         contact_accuracy: (direct && total > 0).then(|| right as f64 / total as f64),
         tip,
         forces_from_wrench: !direct,
-        rows,
+        rows: pair.rows,
     })
+}
+
+/// Runs `evaluate`: the table, or `--json`, on stdout; the summary on stderr.
+pub fn run(
+    estimates: &Path,
+    reference: &Path,
+    calibration: Option<&Path>,
+    settings: &Settings<f32>,
+    json: bool,
+) -> Result<()> {
+    let started = std::time::Instant::now();
+    let geometry = match calibration {
+        Some(path) => calfile::read(path)?.geometry().clone(),
+        None => Geometry::paper(),
+    };
+    let e = evaluate(
+        estimates,
+        reference,
+        &geometry,
+        f64::from(settings.lever_mm),
+    )?;
+    // A closed stdout (`| head`) is not this command's failure.
+    let _ = if json {
+        writeln!(
+            std::io::stdout(),
+            "{}",
+            serde_json::to_string(&e).unwrap_or_default()
+        )
+    } else {
+        write!(std::io::stdout(), "{}", render(&e))
+    };
+    eprintln!(
+        "evaluate: {} rows, {} quantities, {:.2} s",
+        e.rows,
+        e.quantities.len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 /// The human-readable table.

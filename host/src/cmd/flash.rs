@@ -1,7 +1,10 @@
 //! `otosense flash`: put firmware on the Teensy 4.0 with PJRC's
 //! `teensy_loader_cli`, building it and its Intel HEX first when no file is
-//! given. Every way this fails (a tool missing, the build failing, no board
-//! in its bootloader) ends in one line saying what to do.
+//! given — with a calibration and settings compiled in, so that they
+//! survive every reset (the firmware's build script reads them from
+//! `OTOSENSE_CALIBRATION` and `OTOSENSE_SETTINGS`). `--output` keeps the HEX
+//! and loads nothing. Every way this fails (a tool missing, the build
+//! failing, no board in its bootloader) ends in one line saying what to do.
 
 use std::{
     io::{BufRead, BufReader, Read},
@@ -11,10 +14,32 @@ use std::{
     time::{Duration, Instant},
 };
 
+use estimator_core::Settings;
+
 use crate::{
+    cmd::upload,
     error::{Error, Result},
     monitor::display::tell,
 };
+
+/// The calibration compiled in when none is given (the firmware's build
+/// script's default too).
+const SAMPLE_CALIBRATION: &str = "data/sample/calibration.toml";
+
+/// What to put on the Teensy.
+#[derive(Debug, Clone)]
+pub enum Image {
+    /// A HEX file made before.
+    Hex(PathBuf),
+    /// The firmware built from this workspace with `calibration` (the
+    /// sample's if `None`) and `settings` compiled in.
+    Build {
+        /// The calibration file.
+        calibration: Option<PathBuf>,
+        /// The settings at boot.
+        settings: Settings<f32>,
+    },
+}
 
 /// The firmware build: release, for the Teensy's Cortex-M7, with the board glue.
 const BUILD_ARGS: [&str; 10] = [
@@ -40,16 +65,34 @@ const OBJCOPY: [(&str, &str); 2] = [
 const LOADER: &str = "teensy_loader_cli";
 const LOADER_PACKAGE: &str = "Debian package teensy-loader-cli";
 
-/// Runs `flash`: `hex`, or the firmware built from this workspace; waits up
-/// to `wait` for a Teensy in its bootloader.
-pub fn run(hex: Option<&Path>, wait: Duration) -> Result<()> {
-    let hex = match hex {
-        Some(path) => {
-            std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-            path.to_path_buf()
+/// Runs `flash`: writes the image to `output` if given, else loads it,
+/// waiting up to `wait` for a Teensy in its bootloader.
+pub fn run(image: Image, output: Option<&Path>, wait: Duration) -> Result<()> {
+    let (hex, id) = match image {
+        Image::Hex(path) => {
+            std::fs::metadata(&path).map_err(|e| Error::io(&path, e))?;
+            (path, None)
         }
-        None => build()?,
+        Image::Build {
+            calibration,
+            settings,
+        } => {
+            let workspace = workspace()?;
+            let calibration = calibration.unwrap_or_else(|| workspace.join(SAMPLE_CALIBRATION));
+            // Checked here as the build script will, for a one-line error.
+            let (_, id) = upload::blob(&calibration)?;
+            (build(&workspace, &calibration, &settings)?, Some(id))
+        }
     };
+    let id = id.map_or_else(String::new, |id| format!(", calibration id {id:08x}"));
+    if let Some(output) = output {
+        let bytes = std::fs::copy(&hex, output).map_err(|e| Error::io(output, e))?;
+        tell(&format!(
+            "flash: wrote {} ({bytes} bytes of Intel HEX{id}); nothing loaded",
+            output.display()
+        ));
+        return Ok(());
+    }
     tell(&format!(
         "flash: loading {} (press the button on the Teensy if it does not start; waiting up to {} s)",
         hex.display(),
@@ -62,7 +105,7 @@ pub fn run(hex: Option<&Path>, wait: Duration) -> Result<()> {
     match status {
         Some(s) if s.success() => {
             tell(&format!(
-                "flash: {} is on the Teensy, which is rebooting",
+                "flash: {} is on the Teensy{id}, which is rebooting",
                 hex.display()
             ));
             Ok(())
@@ -95,8 +138,8 @@ fn loader_failure(status: ExitStatus, output: &[String]) -> Error {
     Error::Device(format!("{LOADER} failed ({status}): {last}"))
 }
 
-/// Builds the firmware and converts it to Intel HEX beside its ELF.
-fn build() -> Result<PathBuf> {
+/// The workspace this tool was built from, which holds the firmware.
+fn workspace() -> Result<PathBuf> {
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap_or(Path::new("."));
@@ -106,13 +149,26 @@ fn build() -> Result<PathBuf> {
             workspace.join("firmware").display()
         )));
     }
+    Ok(workspace.to_path_buf())
+}
+
+/// Builds the firmware with `calibration` and `settings` compiled in and
+/// converts it to Intel HEX beside its ELF.
+fn build(workspace: &Path, calibration: &Path, settings: &Settings<f32>) -> Result<PathBuf> {
+    let calibration = std::path::absolute(calibration).map_err(|e| Error::io(calibration, e))?;
+    let settings = toml::to_string(settings)
+        .map_err(|e| Error::Device(format!("cannot write the settings for the build: {e}")))?;
+    let env = [
+        ("OTOSENSE_CALIBRATION", calibration.display().to_string()),
+        ("OTOSENSE_SETTINGS", settings),
+    ];
     tell(&format!(
         "flash: building the firmware (cargo {})",
         BUILD_ARGS.join(" ")
     ));
     let mut args: Vec<&str> = BUILD_ARGS.to_vec();
     args.push("--message-format=json-render-diagnostics");
-    let (status, output) = run_tool("cargo", &args, Some(workspace), None)
+    let (status, output) = run_tool("cargo", &args, Some((workspace, &env)), None)
         .map_err(missing("cargo", "Rust's toolchain, with rustup"))?;
     if !status.is_some_and(|s| s.success()) {
         let error = output
@@ -172,7 +228,7 @@ fn missing(tool: &str, source: &str) -> impl FnOnce(std::io::Error) -> Error {
 fn run_tool(
     tool: &str,
     args: &[&str],
-    dir: Option<&Path>,
+    dir_env: Option<(&Path, &[(&str, String)])>,
     limit: Option<Duration>,
 ) -> std::io::Result<(Option<ExitStatus>, Vec<String>)> {
     let mut command = Command::new(tool);
@@ -181,8 +237,9 @@ fn run_tool(
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    if let Some(dir) = dir {
+    if let Some((dir, env)) = dir_env {
         command.current_dir(dir);
+        command.envs(env.iter().map(|(k, v)| (k, v)));
     }
     let mut child = command.spawn()?;
     let (sender, lines) = mpsc::channel();

@@ -60,6 +60,8 @@ pub struct Options {
     pub duration: Option<Duration>,
     /// Baud rate (USB CDC and ptys ignore it).
     pub baud: u32,
+    /// A calibration to upload on every connect and device restart.
+    pub upload: Option<PathBuf>,
 }
 
 /// Runs `monitor` until Ctrl-C, `q`, or the end of `--duration`.
@@ -135,9 +137,7 @@ impl Recorder {
     fn record(&mut self, message: &DeviceMessage, received_ns: u64) -> Result<()> {
         if let Some(csv) = &mut self.csv {
             match message {
-                DeviceMessage::Hello { n_actuators, .. } => {
-                    csv.set_actuators(usize::from(*n_actuators))?
-                }
+                DeviceMessage::Hello(hello) => csv.set_actuators(usize::from(hello.n_actuators))?,
                 DeviceMessage::Estimate(frame) => csv.write(frame)?,
                 _ => {}
             }
@@ -335,18 +335,15 @@ impl Monitor {
         for message in self.session.push(bytes, Instant::now()) {
             recorder.record(&message, received_ns)?;
             match &message {
-                DeviceMessage::Hello {
-                    protocol_version,
-                    firmware_version,
-                    calibration_id,
-                    n_actuators,
-                } => {
-                    link::check_version(*protocol_version)?;
+                DeviceMessage::Hello(hello) => {
+                    link::check_version(hello.protocol_version)?;
                     if self.hello_asked.take().is_some() {
                         screen.notice(format!(
-                            "{}: firmware {}, calibration {calibration_id}, {n_actuators} actuators",
+                            "{}: firmware {}, calibration {}, {} actuators",
                             self.path,
-                            printable(firmware_version)
+                            printable(&hello.firmware_version),
+                            hello.calibration_id,
+                            hello.n_actuators
                         ));
                     }
                 }

@@ -6,11 +6,7 @@
 
 use std::path::Path;
 
-use estimator_core::{
-    estimate::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_LEVER_MM},
-    tip_mm,
-};
-use nalgebra::Vector4;
+use estimator_core::Settings;
 use plotters::{
     coord::Shift,
     prelude::*,
@@ -58,10 +54,11 @@ pub fn run(
     reference: Option<&Path>,
     output: &Path,
     size: Option<(u32, u32)>,
+    settings: &Settings<f32>,
 ) -> Result<()> {
     let est = Table::read(estimates)?;
     let refr = reference.map(Table::read).transpose()?;
-    let panels = panels(&est, refr.as_ref())?;
+    let panels = panels(&est, refr.as_ref(), settings)?;
     let alarms = alarm_spans(&est)?;
     let rows = layout(&panels).0 as u32;
     let (width, height) = size.unwrap_or((WIDTH, TITLE_HEIGHT + rows * ROW_HEIGHT));
@@ -129,35 +126,23 @@ fn series(table: &Table, column: &str) -> Result<Option<Series>> {
         .map(Some)
 }
 
-/// The reference tip deflection, from the reference deflection (§2).
-fn reference_tip(table: &Table) -> Result<Option<Series>> {
-    let mut columns = Vec::new();
-    for name in ["dx_mm", "dy_mm", "thx_deg", "thy_deg"] {
-        match series(table, name)? {
-            Some(s) => columns.push(s),
-            None => return Ok(None),
-        }
-    }
-    let tip = (0..table.rows.len())
-        .map(|r| {
-            let value = |c: usize| columns[c][r].1;
-            let u = (|| {
-                Some(Vector4::new(
-                    value(0)?,
-                    value(1)?,
-                    value(2)?.to_radians(),
-                    value(3)?.to_radians(),
-                ))
-            })();
-            (columns[0][r].0, u.map(|u| tip_mm(&u, DEFAULT_LEVER_MM)))
-        })
+/// The reference tip deflection, from the reference deflection.
+fn reference_tip(table: &Table, lever_mm: f64) -> Result<Option<Series>> {
+    let (Some(times), Some(tips)) = (series(table, "t_s")?, table.tip_from_deflection(lever_mm)?)
+    else {
+        return Ok(None);
+    };
+    let tip = times
+        .iter()
+        .zip(tips)
+        .map(|(&(t, _), tip)| (t, tip.filter(|v| v.abs() <= LIMIT)))
         .collect();
     Ok(Some(tip))
 }
 
 /// Every quantity of the estimates, or, given a reference, those the
 /// reference has too.
-fn panels(est: &Table, refr: Option<&Table>) -> Result<Vec<Panel>> {
+fn panels(est: &Table, refr: Option<&Table>, settings: &Settings<f32>) -> Result<Vec<Panel>> {
     let n = est.header.actuator_columns().max(
         (1..)
             .take_while(|i| est.header.find(&format!("f{i}_mn")).is_some())
@@ -169,14 +154,14 @@ fn panels(est: &Table, refr: Option<&Table>) -> Result<Vec<Panel>> {
             continue;
         };
         let reference = match refr {
-            Some(r) if column == "tip_mm" => reference_tip(r)?,
+            Some(r) if column == "tip_mm" => reference_tip(r, f64::from(settings.lever_mm))?,
             Some(r) => series(r, &column)?,
             None => None,
         };
         if refr.is_some() && reference.is_none() {
             continue;
         }
-        let limit = (column == "tip_mm").then_some(DEFAULT_ADMISSIBLE_RADIUS_MM);
+        let limit = (column == "tip_mm").then_some(f64::from(settings.admissible_radius_mm));
         panels.push(Panel {
             label,
             unit,

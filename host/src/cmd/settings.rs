@@ -1,27 +1,17 @@
 //! `otosense settings`: change the device's contact threshold and alarm at
 //! run time, and wait for its acknowledgement or its reason for refusing.
 //! They are checked here first exactly as the device checks them
-//! ([`firmware::device::accept_settings`]), so that a typo is caught before
+//! ([`estimator_core::Settings::validate`]), so that a typo is caught before
 //! anything is sent.
 
 use std::{io::Write, time::Instant};
 
-use estimator_core::Settings as CoreSettings;
-use firmware::{alarm::AlarmConfig, device::accept_settings};
 use protocol::{DeviceMessage, HostMessage, Settings};
 
 use crate::{
     error::{Error, Result},
     monitor::{display::printable, exchange::Exchange},
 };
-
-/// Why `settings` would be refused by a device with the default
-/// configuration; `None` if it would take them.
-pub fn check(settings: &Settings) -> Option<String> {
-    accept_settings(settings, &CoreSettings::default(), &AlarmConfig::DEFAULT)
-        .err()
-        .map(|refusal| refusal.to_string())
-}
 
 /// Runs `settings`: sends `settings` and waits for the verdict.
 pub fn run(settings: &Settings, port: Option<&str>, baud: u32) -> Result<()> {
@@ -48,7 +38,7 @@ pub fn run(settings: &Settings, port: Option<&str>, baud: u32) -> Result<()> {
                 device.path(),
                 settings.lever_mm,
                 settings.admissible_radius_mm,
-                settings.alarm_clear_margin_mm,
+                settings.clear_margin_mm,
                 started.elapsed().as_secs_f64()
             );
             Ok(())

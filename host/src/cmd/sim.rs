@@ -14,8 +14,8 @@ use std::{
     time::{Duration, Instant},
 };
 
-use estimator_core::Calibration;
-use virtual_rig::{Injector, Rig, Script};
+use estimator_core::{Calibration, Settings};
+use virtual_rig::{Rig, Script};
 
 use crate::{
     calfile,
@@ -47,6 +47,8 @@ pub enum Fault {
     PumpSilent,
     /// The pump controller refuses every request.
     PumpRefuse,
+    /// The device restarts, as a watchdog reset would (no end).
+    DeviceReset,
 }
 
 impl std::str::FromStr for FaultPlan {
@@ -56,7 +58,7 @@ impl std::str::FromStr for FaultPlan {
     fn from_str(s: &str) -> std::result::Result<Self, String> {
         let usage = || {
             format!(
-                "'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, pump-silent, pump-refuse"
+                "'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, pump-silent, pump-refuse, device-reset (no UNTIL_S)"
             )
         };
         let mut parts = s.split(':');
@@ -85,6 +87,7 @@ impl std::str::FromStr for FaultPlan {
             Ok((n, kind.to_string()))
         };
         let fault = match what {
+            "device-reset" if until_s.is_none() => Fault::DeviceReset,
             "pump-silent" => Fault::PumpSilent,
             "pump-refuse" => Fault::PumpRefuse,
             w => match w.strip_prefix("sensor").map(sensor) {
@@ -105,7 +108,9 @@ impl std::str::FromStr for FaultPlan {
     }
 }
 
-fn apply(injector: &Injector, fault: Fault, on: bool) {
+/// Starts (`on`) or ends a fault on the running rig.
+fn apply<const N: usize>(rig: &mut Rig<N>, fault: Fault, on: bool) {
+    let injector = rig.injector();
     match fault {
         Fault::SensorMissing(n) => {
             injector.sensor(n - 1, |f| f.absent = on);
@@ -118,6 +123,11 @@ fn apply(injector: &Injector, fault: Fault, on: bool) {
         }
         Fault::PumpSilent => injector.pumps(|f| f.silent = on),
         Fault::PumpRefuse => injector.pumps(|f| f.refuse = on),
+        Fault::DeviceReset => {
+            if on {
+                rig.reset_device();
+            }
+        }
     }
 }
 
@@ -126,8 +136,12 @@ fn apply(injector: &Injector, fault: Fault, on: bool) {
 pub struct SimOptions {
     /// The robot's true model and the device's calibration.
     pub calibration: Calibration<f64>,
+    /// Where it came from, for errors.
+    pub calibration_path: std::path::PathBuf,
     /// What the robot does.
     pub script: Script,
+    /// The device's settings at boot (its compiled-in ones).
+    pub settings: Settings<f32>,
     /// Faults to inject.
     pub faults: Vec<FaultPlan>,
     /// Stop after this long (s); `None` runs until stopped.
@@ -149,7 +163,7 @@ pub fn run_on(options: &SimOptions, mut pty: PtyPort, stop: &AtomicBool) -> Resu
         ($($n:literal),*) => {
             match options.calibration.actuators.len() {
                 $($n => run_rig::<$n>(options, &mut pty, stop),)*
-                n => Err(Error::Device(format!("the virtual rig simulates 1 to 8 actuators, the calibration has {n}"))),
+                n => Err(Error::input(&options.calibration_path, None, None, format!("the virtual rig simulates 1 to 8 actuators, the calibration has {n}"))),
             }
         };
     }
@@ -192,10 +206,17 @@ impl TruthLog {
         t_us: u64,
         truth: &virtual_rig::TruthSample,
         n: usize,
+        lever_mm: f64,
     ) -> Result<()> {
         let mut line = format!("{seq},{}", t_us as f64 * 1e-6);
         let [dx, dy, thx, thy] = truth.deflection;
-        let tail = [dx, dy, thx.to_degrees(), thy.to_degrees(), truth.tip_mm];
+        let tail = [
+            dx,
+            dy,
+            thx.to_degrees(),
+            thy.to_degrees(),
+            truth.tip_mm(lever_mm),
+        ];
         let cells = truth.forces_mn[..n]
             .iter()
             .chain(&truth.wrench)
@@ -217,9 +238,14 @@ fn run_rig<const N: usize>(
         options.calibration.clone(),
         &options.calibration,
         options.script,
-        |_| {},
+        |config| config.settings = options.settings,
     )
-    .map_err(Error::Device)?;
+    .map_err(|e| Error::input(&options.calibration_path, None, None, e))?;
+    // A free-inflation run ends when its sweeps do.
+    let duration_s = match (options.duration_s, options.script.free_inflation_s(N)) {
+        (Some(d), Some(f)) => Some(d.min(f + 1.0)),
+        (d, f) => d.or(f.map(|f| f + 1.0)),
+    };
     let mut truth = options
         .truth
         .as_deref()
@@ -231,16 +257,16 @@ fn run_rig<const N: usize>(
     while !stop.load(Ordering::Relaxed) {
         let t = start.elapsed();
         let t_s = t.as_secs_f64();
-        if options.duration_s.is_some_and(|d| t_s >= d) {
+        if duration_s.is_some_and(|d| t_s >= d) {
             break;
         }
         for (plan, state) in options.faults.iter().zip(applied.iter_mut()) {
             if !state.0 && t_s >= plan.at_s {
-                apply(rig.injector(), plan.fault, true);
+                apply(&mut rig, plan.fault, true);
                 state.0 = true;
             }
             if !state.1 && plan.until_s.is_some_and(|u| t_s >= u) {
-                apply(rig.injector(), plan.fault, false);
+                apply(&mut rig, plan.fault, false);
                 state.1 = true;
             }
         }
@@ -249,7 +275,8 @@ fn run_rig<const N: usize>(
         if let Some(cycle) = rig.poll(pty) {
             cycles += 1;
             if let (Some(log), true) = (truth.as_mut(), cycle.sent) {
-                log.row(cycle.seq, cycle.t_us, &rig.truth(cycle.t_us), N)?;
+                let lever_mm = f64::from(rig.device().config().settings.lever_mm);
+                log.row(cycle.seq, cycle.t_us, &rig.truth(cycle.t_us), N, lever_mm)?;
             }
         } else {
             // Nothing due: a conversion takes 5 ms, so 0.1 ms is plenty.

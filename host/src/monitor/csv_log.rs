@@ -1,5 +1,6 @@
-//! `monitor --log`: the estimates file of INTERFACES.md §3.4 with the
-//! frame's `seq` and the raw volumes and pressures, `t_s` in device time.
+//! `monitor --log`: the estimates file (docs/interfaces.md, "Estimates")
+//! with the frame's `seq` and the raw volumes and pressures, `t_s` in
+//! device time.
 //! The shared columns are written by [`crate::estimates`], so a live log and
 //! an offline `estimate` of the same samples read alike.
 
@@ -13,27 +14,19 @@ use protocol::{EstimateFrame, MAX_ACTUATORS};
 
 use crate::{
     error::{Error, Result},
-    estimates::{self, Row, push_fixed},
+    estimates::{self, push_fixed},
 };
 
-/// Decimals of the raw readings: those of the trial files (§3.3).
-const VOLUME_DECIMALS: u32 = 3;
-const PRESSURE_DECIMALS: u32 = 4;
 /// Device time is whole microseconds.
 const TIME_DECIMALS: u32 = 6;
 
-impl<'a> From<&'a EstimateFrame> for Row<'a> {
-    fn from(f: &'a EstimateFrame) -> Self {
-        let (w, d) = (&f.wrench, &f.deflection);
-        Self {
-            contact: f.contact,
-            forces_mn: &f.forces_mn,
-            wrench: [w.fx_mn, w.fy_mn, w.tx_nmm, w.ty_nmm],
-            deflection: [d.dx_mm, d.dy_mm, d.thx_rad, d.thy_rad],
-            tip_mm: f.tip_mm,
-            alarm: f.alarm,
-            status: f.status,
-        }
+/// Appends a raw reading exactly as the device had it: the shortest text
+/// that reads back as the same `f32`, so that `estimate` on the log
+/// reproduces the device's estimate and alarm bit for bit; empty if unknown.
+fn push_exact(out: &mut Vec<u8>, x: f32) {
+    if x.is_finite() {
+        // Writing into a Vec cannot fail.
+        let _ = write!(out, "{x}");
     }
 }
 
@@ -80,36 +73,21 @@ impl CsvLog {
     pub fn write(&mut self, frame: &EstimateFrame) -> Result<()> {
         self.set_actuators(frame.forces_mn.len())?;
         let n = self.actuators.unwrap_or(0);
-        let padded = |values: &[f32]| {
-            let mut out = [f32::NAN; MAX_ACTUATORS];
-            for (o, v) in out.iter_mut().zip(values) {
-                *o = *v;
-            }
-            out
-        };
-        let (volumes, pressures, forces) = (
-            padded(&frame.volumes_ul),
-            padded(&frame.pressures_kpa),
-            padded(&frame.forces_mn),
-        );
+        let cell = |values: &[f32], i: usize| values.get(i).copied().unwrap_or(f32::NAN);
         let line = &mut self.line;
         line.clear();
         line.extend_from_slice(itoa::Buffer::new().format(frame.seq).as_bytes());
         line.push(b',');
         push_fixed(line, frame.t_us as f64 / 1e6, TIME_DECIMALS);
-        for &v in &volumes[..n] {
+        for i in 0..n {
             line.push(b',');
-            push_fixed(line, f64::from(v), VOLUME_DECIMALS);
+            push_exact(line, cell(&frame.volumes_ul, i));
         }
-        for &p in &pressures[..n] {
+        for i in 0..n {
             line.push(b',');
-            push_fixed(line, f64::from(p), PRESSURE_DECIMALS);
+            push_exact(line, cell(&frame.pressures_kpa, i));
         }
-        let row = Row {
-            forces_mn: &forces[..n],
-            ..Row::from(frame)
-        };
-        estimates::push_row(line, &row);
+        estimates::push_row(line, frame, n);
         line.push(b'\n');
         self.out
             .write_all(line)

@@ -47,10 +47,8 @@ impl Exchange {
             pending: VecDeque::with_capacity(PENDING_MAX),
         };
         exchange.send(&HostMessage::Hello)?;
-        match exchange.answer(|m| matches!(m, DeviceMessage::Hello { .. }))? {
-            Some(DeviceMessage::Hello {
-                protocol_version, ..
-            }) => link::check_version(protocol_version)?,
+        match exchange.answer(|m| matches!(m, DeviceMessage::Hello(_)))? {
+            Some(DeviceMessage::Hello(hello)) => link::check_version(hello.protocol_version)?,
             _ => return Err(exchange.silent("a hello")),
         }
         Ok(exchange)

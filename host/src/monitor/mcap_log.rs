@@ -11,7 +11,7 @@ use std::{
     path::{Path, PathBuf},
 };
 
-use firmware::fault::status_names;
+use protocol::status::status_names;
 use protocol::{DeviceMessage, EstimateFrame, LogLevel};
 use serde::Serialize;
 use serde_json::{Value, json};
@@ -108,25 +108,13 @@ impl McapLog {
                 });
                 (LOG, Some(*t_us), body)
             }
-            DeviceMessage::Hello {
-                protocol_version,
-                firmware_version,
-                calibration_id,
-                n_actuators,
-            } => {
-                let body = json!({
-                    "protocol_version": protocol_version,
-                    "firmware_version": firmware_version.as_str(),
-                    "calibration_id": calibration_id,
-                    "n_actuators": n_actuators,
-                });
-                (HELLO, None, body)
-            }
+            DeviceMessage::Hello(hello) => (HELLO, None, json!(hello)),
             DeviceMessage::CalibrationAck { .. }
             | DeviceMessage::CalibrationRefused { .. }
             | DeviceMessage::SettingsAck
             | DeviceMessage::SettingsRefused { .. }
-            | DeviceMessage::Pong { .. } => return Ok(()),
+            | DeviceMessage::Pong { .. }
+            | DeviceMessage::State(_) => return Ok(()),
         };
         let data = serde_json::to_vec(&body).map_err(|e| self.error(e))?;
         let header = mcap::records::MessageHeader {

@@ -8,7 +8,7 @@ use std::{
     time::{Duration, Instant},
 };
 
-use estimator_core::estimate::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_LEVER_MM};
+use estimator_core::settings::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_LEVER_MM};
 use protocol::{DecoderStats, DeviceMessage, EstimateFrame, LogLevel};
 
 use super::display::printable;
@@ -132,24 +132,19 @@ impl MonitorState {
     /// Takes in one message received at `now`.
     pub fn apply(&mut self, message: &DeviceMessage, now: Instant) {
         match message {
-            DeviceMessage::Hello {
-                protocol_version,
-                firmware_version,
-                calibration_id,
-                n_actuators,
-            } => {
+            DeviceMessage::Hello(hello) => {
                 self.device = Some(DeviceInfo {
-                    protocol_version: *protocol_version,
-                    firmware_version: printable(firmware_version),
-                    calibration_id: *calibration_id,
-                    n_actuators: *n_actuators,
+                    protocol_version: hello.protocol_version,
+                    firmware_version: printable(&hello.firmware_version),
+                    calibration_id: hello.calibration_id,
+                    n_actuators: hello.n_actuators,
                 });
             }
             DeviceMessage::Estimate(frame) => self.estimate(frame, now),
             // The event's word also holds the estimator's flags of that
             // moment: keep only the device's, the frames say the rest.
             DeviceMessage::Fault { status, .. } => {
-                self.device_faults = *status & firmware::fault::Fault::all().bits();
+                self.device_faults = *status & protocol::status::Fault::all().bits();
             }
             DeviceMessage::Log { level, text, .. } => {
                 if self.log.len() == LOG_LINES {
@@ -165,7 +160,8 @@ impl MonitorState {
             DeviceMessage::CalibrationRefused { .. }
             | DeviceMessage::SettingsAck
             | DeviceMessage::SettingsRefused { .. }
-            | DeviceMessage::Pong { .. } => {}
+            | DeviceMessage::Pong { .. }
+            | DeviceMessage::State(_) => {}
         }
     }
 

@@ -242,12 +242,12 @@ pub const SETTINGS_REFUSAL: &str = "radius beyond what this robot can reach";
 
 /// The device's hello at `protocol_version`.
 pub fn hello(protocol_version: u16) -> DeviceMessage {
-    DeviceMessage::Hello {
+    DeviceMessage::Hello(protocol::Hello {
         protocol_version,
         firmware_version: heapless::String::try_from("0.1.0-test").expect("short"),
         calibration_id: 77,
         n_actuators: 6,
-    }
+    })
 }
 
 /// One frame on the wire.

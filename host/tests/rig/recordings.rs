@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use otosense::{
-    estimates::{Row, header_columns, push_row},
+    estimates::{header_columns, push_row},
     monitor::{csv_log::CsvLog, mcap_log::McapLog},
 };
 use protocol::{DeviceMessage, LogLevel, heapless};
@@ -45,15 +45,15 @@ fn csv_log_has_the_contract_columns_and_every_frame() {
     let first = &rows[1];
     assert_eq!(cell(&header, first, "seq"), "1");
     assert_eq!(cell(&header, first, "t_s"), "1.005000");
-    assert_eq!(cell(&header, first, "v1_ul"), "410.500");
-    assert_eq!(cell(&header, first, "p6_kpa"), "104.2600");
+    assert_eq!(cell(&header, first, "v1_ul"), "410.5");
+    assert_eq!(cell(&header, first, "p6_kpa"), "104.26");
     assert_eq!(cell(&header, first, "c1"), "1");
     assert_eq!(cell(&header, first, "c2"), "0");
     assert_eq!(cell(&header, first, "status"), "ok");
 
     // The estimate columns are exactly what `estimate` writes for the same values.
     let mut shared = Vec::new();
-    push_row(&mut shared, &Row::from(&broken));
+    push_row(&mut shared, &broken, 6);
     let line = std::fs::read_to_string(&path).expect("read");
     let third = line.lines().nth(3).expect("row 3");
     assert!(third.ends_with(std::str::from_utf8(&shared).expect("utf8")));

@@ -37,7 +37,7 @@ fn the_device_gets_the_flags_and_unset_ones_at_their_defaults() {
             contact_threshold_mn: Some(20.0),
             lever_mm: 9.0,
             admissible_radius_mm: 1.45,
-            alarm_clear_margin_mm: 0.05,
+            clear_margin_mm: 0.05,
         }
     );
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -2,9 +2,9 @@
 
 use protocol::heapless::{String, Vec};
 use protocol::{
-    CHUNK_MAX, Deflection, DeviceMessage, EstimateFrame, FIRMWARE_VERSION_MAX, HostMessage,
-    LOG_TEXT_MAX, LogLevel, MAX_ACTUATORS, REFUSE_DETAIL_MAX, RefuseReason, Settings, Wrench,
-    encode_vec,
+    CHUNK_MAX, CalibrationSource, Deflection, DeviceMessage, DeviceState, EstimateFrame,
+    FIRMWARE_VERSION_MAX, Hello, HostMessage, LOG_TEXT_MAX, LogLevel, MAX_ACTUATORS,
+    REFUSE_DETAIL_MAX, RefuseReason, ResetCause, Settings, Wrench, encode_vec,
 };
 
 pub type Frame = Vec<u8, { protocol::MAX_FRAME_LEN }>;
@@ -54,7 +54,7 @@ pub fn settings() -> Settings {
         contact_threshold_mn: Some(12.5),
         lever_mm: 12.5,
         admissible_radius_mm: 1.45,
-        alarm_clear_margin_mm: 0.1,
+        clear_margin_mm: 0.1,
     }
 }
 
@@ -72,12 +72,12 @@ pub fn refuse_reasons() -> [RefuseReason; 6] {
 /// Every device variant, and every variant of the enums inside.
 pub fn device_messages() -> std::vec::Vec<DeviceMessage> {
     let mut all = vec![
-        DeviceMessage::Hello {
+        DeviceMessage::Hello(Hello {
             protocol_version: protocol::PROTOCOL_VERSION,
             firmware_version: text("0.1.0"),
             calibration_id: 0xC0FF_EE01,
             n_actuators: 6,
-        },
+        }),
         DeviceMessage::Estimate(estimate_6()),
         DeviceMessage::Fault {
             t_us: 42,
@@ -92,6 +92,27 @@ pub fn device_messages() -> std::vec::Vec<DeviceMessage> {
             detail: text("lever must be a finite number ≥ 0 mm"),
         },
     ];
+    let sources = [
+        CalibrationSource::None,
+        CalibrationSource::CompiledIn,
+        CalibrationSource::Uploaded,
+    ];
+    let causes = [
+        ResetCause::PowerOn,
+        ResetCause::Watchdog,
+        ResetCause::Software,
+        ResetCause::External,
+        ResetCause::Temperature,
+        ResetCause::Unknown,
+    ];
+    for (i, reset_cause) in causes.into_iter().enumerate() {
+        all.push(DeviceMessage::State(DeviceState {
+            settings: settings(),
+            calibration_id: 77,
+            calibration_source: sources[i % sources.len()],
+            reset_cause,
+        }));
+    }
     for level in [
         LogLevel::Error,
         LogLevel::Warn,
@@ -152,12 +173,12 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
     };
     assert_eq!(full().len(), MAX_ACTUATORS);
     vec![
-        DeviceMessage::Hello {
+        DeviceMessage::Hello(Hello {
             protocol_version: u16::MAX,
             firmware_version: full_string::<FIRMWARE_VERSION_MAX>(),
             calibration_id: u32::MAX,
             n_actuators: u8::MAX,
-        },
+        }),
         DeviceMessage::Estimate(EstimateFrame {
             seq: u32::MAX,
             t_us: u64::MAX,
@@ -202,6 +223,17 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
         DeviceMessage::SettingsRefused {
             detail: full_string::<REFUSE_DETAIL_MAX>(),
         },
+        DeviceMessage::State(DeviceState {
+            settings: Settings {
+                contact_threshold_mn: Some(BUSY),
+                lever_mm: BUSY,
+                admissible_radius_mm: BUSY,
+                clear_margin_mm: BUSY,
+            },
+            calibration_id: u32::MAX,
+            calibration_source: CalibrationSource::Uploaded,
+            reset_cause: ResetCause::Unknown,
+        }),
     ]
 }
 
@@ -218,7 +250,7 @@ pub fn largest_host_messages() -> std::vec::Vec<HostMessage> {
             contact_threshold_mn: Some(BUSY),
             lever_mm: BUSY,
             admissible_radius_mm: BUSY,
-            alarm_clear_margin_mm: BUSY,
+            clear_margin_mm: BUSY,
         }),
         HostMessage::CalibrationBegin {
             total_len: u32::MAX,

@@ -51,7 +51,7 @@ fn host_maximum_is_a_chunk_of_142_bytes() {
 #[test]
 fn each_variant_at_its_longest_is_as_documented() {
     let device: Vec<usize> = largest_device_messages().iter().map(message_len).collect();
-    assert_eq!(device, [27, 163, 26, 109, 6, 67, 1, 6, 66]);
+    assert_eq!(device, [27, 163, 26, 109, 6, 67, 1, 6, 66, 25]);
     let host: Vec<usize> = largest_host_messages().iter().map(message_len).collect();
     assert_eq!(host, [1, 6, 1, 1, 18, 11, 136, 1]);
 }
@@ -71,4 +71,13 @@ fn a_six_actuator_estimate_is_between_124_and_145_bytes() {
     (e.seq, e.t_us, e.status, e.frames_dropped) = (u32::MAX, u64::MAX, u32::MAX, u32::MAX);
     let most = frame(&DeviceMessage::Estimate(e)).len();
     assert_eq!((least, typical, most), (124, 130, 145));
+}
+
+#[test]
+fn every_settings_refusal_fits_the_wire_whole() {
+    use estimator_core::SettingsError::*;
+    for reason in [Threshold, Lever, Radius, ClearMargin] {
+        let text = reason.to_string();
+        assert!(text.len() <= protocol::REFUSE_DETAIL_MAX, "{text}");
+    }
 }

@@ -94,10 +94,12 @@ fn discriminants_are_as_documented() {
         .map(|m| first_byte(postcard_bytes(m)))
         .collect();
     // device_messages(): Hello, Estimate, Fault, CalibrationAck, SettingsAck, Pong,
-    // SettingsRefused, 5 × Log, 6 × CalibrationRefused.
+    // SettingsRefused, 6 × State, 5 × Log, 6 × CalibrationRefused.
     assert_eq!(
         device,
-        [0, 1, 2, 4, 6, 7, 8, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5]
+        [
+            0, 1, 2, 4, 6, 7, 8, 9, 9, 9, 9, 9, 9, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5
+        ]
     );
     let host: std::vec::Vec<u8> = host_messages()
         .iter()
@@ -123,14 +125,29 @@ fn discriminants_are_as_documented() {
 
 #[test]
 fn hello_layout_is_frozen() {
-    let hello = DeviceMessage::Hello {
+    let hello = DeviceMessage::Hello(protocol::Hello {
         protocol_version: PROTOCOL_VERSION,
         firmware_version: "0.1.0".try_into().unwrap(),
         calibration_id: 300,
         n_actuators: 6,
-    };
-    assert_eq!(postcard_bytes(&hello), "00 02 05 30 2e 31 2e 30 ac 02 06");
+    });
+    assert_eq!(postcard_bytes(&hello), "00 03 05 30 2e 31 2e 30 ac 02 06");
     assert_eq!(postcard_bytes(&HostMessage::Hello), "00");
+}
+
+#[test]
+fn state_layout() {
+    let state = DeviceMessage::State(protocol::DeviceState {
+        settings: protocol::Settings::default(),
+        calibration_id: 300,
+        calibration_source: protocol::CalibrationSource::Uploaded,
+        reset_cause: protocol::ResetCause::Watchdog,
+    });
+    // Settings (None, 12.5, 1.45, 0.05), id 300, Uploaded = 2, Watchdog = 1.
+    assert_eq!(
+        postcard_bytes(&state),
+        "09 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d ac 02 02 01"
+    );
 }
 
 #[test]
@@ -139,10 +156,27 @@ fn settings_layout() {
         contact_threshold_mn: None,
         lever_mm: 12.5,
         admissible_radius_mm: 1.5,
-        alarm_clear_margin_mm: 0.25,
+        clear_margin_mm: 0.25,
     };
     assert_eq!(
         postcard_bytes(&HostMessage::SetSettings(s)),
         "04 00 00 00 48 41 00 00 c0 3f 00 00 80 3e"
     );
+}
+
+#[test]
+fn status_names_read_back_as_their_word() {
+    use protocol::status::{parse_status_names, status_names};
+    for word in [0, 1, 0b1011, 1 << 16 | 1 << 20, 1 << 22 | 1 << 30, u32::MAX] {
+        let names: std::vec::Vec<String> = status_names(word).map(|n| n.to_string()).collect();
+        let text = if names.is_empty() {
+            "ok".to_string()
+        } else {
+            names.join(";")
+        };
+        assert_eq!(parse_status_names(&text), Some(word), "{text}");
+    }
+    assert_eq!(parse_status_names(""), Some(0));
+    assert_eq!(parse_status_names("pump_stale;nonsense"), None);
+    assert_eq!(parse_status_names("bit32"), None);
 }

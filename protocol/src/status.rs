@@ -1,8 +1,9 @@
-//! Device faults, and the names of every status bit on the wire.
+//! The status word of a frame: what each bit means and is called.
 //!
 //! A frame's `status` carries the estimator's [`Status`] in bits 0–15 and
 //! the device's [`Fault`]s in bits 16–31, so one number says everything
-//! that makes an estimate untrustworthy; any bit set raises the alarm.
+//! that makes an estimate untrustworthy; any bit set raises the alarm. The
+//! names are those of the estimates file's `status` column.
 
 use bitflags::bitflags;
 use estimator_core::Status;
@@ -66,4 +67,26 @@ impl core::fmt::Display for StatusName {
             None => write!(f, "bit{}", self.0),
         }
     }
+}
+
+/// The status word a `status` cell names (the inverse of [`status_names`]):
+/// `ok` or nothing is 0, `bitN` is bit N; `None` if a name is unknown.
+pub fn parse_status_names(text: &str) -> Option<u32> {
+    let mut word = 0u32;
+    for name in text.split(';').map(str::trim).filter(|n| !n.is_empty()) {
+        if name == "ok" {
+            continue;
+        }
+        let estimator = Status::NAMES.iter().map(|(s, n)| (u32::from(s.bits()), *n));
+        let device = FAULT_NAMES.iter().map(|(s, n)| (s.bits(), *n));
+        let bit = match estimator.chain(device).find(|(_, n)| *n == name) {
+            Some((bit, _)) => bit,
+            None => {
+                let n: u32 = name.strip_prefix("bit")?.parse().ok()?;
+                1u32.checked_shl(n)?
+            }
+        };
+        word |= bit;
+    }
+    Some(word)
 }

@@ -1,0 +1,101 @@
+//! What the operator may change: the contact threshold and the alarm's
+//! geometry. One value, with its defaults and its check here and nowhere
+//! else, so that the device, the offline replay and the host's flags agree.
+
+use serde::{Deserialize, Serialize};
+
+use crate::Real;
+
+/// The settings of the estimate and the alarm that are not properties of
+/// the robot. The device runs with one, `estimate` replays with one, and
+/// `otosense settings` sends one (as `Settings<f32>` on the wire).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
+pub struct Settings<T: Real> {
+    /// Contact threshold for every actuator (mN); `None` uses each
+    /// actuator's calibrated noise floor. `Some(0)` is the paper's rule.
+    pub contact_threshold_mn: Option<T>,
+    /// Needle tip's distance beyond the robot's centre (mm).
+    pub lever_mm: T,
+    /// Tip deflection above this is unsafe (mm).
+    pub admissible_radius_mm: T,
+    /// The alarm falls only with the tip this far inside the radius (mm).
+    pub clear_margin_mm: T,
+}
+
+/// The default lever: the robot in the middle of a 25 mm ear canal.
+pub const DEFAULT_LEVER_MM: f64 = 12.5;
+/// The default admissible radius on the eardrum.
+pub const DEFAULT_ADMISSIBLE_RADIUS_MM: f64 = 1.45;
+/// The default clear margin: a few times the tip's noise, so that noise at
+/// the boundary does not make the alarm chatter.
+pub const DEFAULT_CLEAR_MARGIN_MM: f64 = 0.05;
+
+impl<T: Real> Default for Settings<T> {
+    fn default() -> Self {
+        Self {
+            contact_threshold_mn: None,
+            lever_mm: T::of(DEFAULT_LEVER_MM),
+            admissible_radius_mm: T::of(DEFAULT_ADMISSIBLE_RADIUS_MM),
+            clear_margin_mm: T::of(DEFAULT_CLEAR_MARGIN_MM),
+        }
+    }
+}
+
+/// Why settings were refused; its text is what the device answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SettingsError {
+    /// The contact threshold is not finite or negative.
+    Threshold,
+    /// The lever is not finite or negative.
+    Lever,
+    /// The admissible radius is not finite and positive.
+    Radius,
+    /// The clear margin is not finite, negative, or not below the radius
+    /// (the alarm could then never fall).
+    ClearMargin,
+}
+
+impl core::fmt::Display for SettingsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::Threshold => "contact threshold must be a finite number ≥ 0 mN",
+            Self::Lever => "lever must be a finite number ≥ 0 mm",
+            Self::Radius => "admissible radius must be a finite number > 0 mm",
+            Self::ClearMargin => "alarm clear margin must be ≥ 0 and below the radius",
+        })
+    }
+}
+
+impl<T: Real> Settings<T> {
+    /// Checks that every setting is usable (NaN fails every check).
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let finite_nonneg = |x: T| x.is_finite() && x >= T::zero();
+        if let Some(t) = self.contact_threshold_mn
+            && !finite_nonneg(t)
+        {
+            return Err(SettingsError::Threshold);
+        }
+        if !finite_nonneg(self.lever_mm) {
+            return Err(SettingsError::Lever);
+        }
+        if !(self.admissible_radius_mm.is_finite() && self.admissible_radius_mm > T::zero()) {
+            return Err(SettingsError::Radius);
+        }
+        let margin = self.clear_margin_mm;
+        if !(finite_nonneg(margin) && margin < self.admissible_radius_mm) {
+            return Err(SettingsError::ClearMargin);
+        }
+        Ok(())
+    }
+
+    /// The same settings in another precision.
+    pub fn cast<U: Real>(&self) -> Settings<U> {
+        Settings {
+            contact_threshold_mn: self.contact_threshold_mn.map(|t| U::of(t.to_f64())),
+            lever_mm: U::of(self.lever_mm.to_f64()),
+            admissible_radius_mm: U::of(self.admissible_radius_mm.to_f64()),
+            clear_margin_mm: U::of(self.clear_margin_mm.to_f64()),
+        }
+    }
+}
