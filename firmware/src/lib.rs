@@ -5,6 +5,7 @@
 //!
 //! - [`mprls`]: Honeywell MPRLS0025PA pressure sensors, six of them behind a
 //!   TCA9548A mux (via the `xca9548a` crate).
+//! - [`lpi2c`]: the Teensy's I²C controller's errors, classified by status bit.
 //! - [`tmcl`]: the Trinamic TMCM-6214 pump controller's TMCL protocol.
 //! - [`fault`]: the device's faults and the names of every status bit.
 //! - [`device`]: the device loop: sample → estimate → alarm → frame.
@@ -22,6 +23,7 @@ pub mod clock;
 pub mod device;
 pub mod fault;
 pub mod link;
+pub mod lpi2c;
 pub mod mprls;
 pub mod tmcl;
 
