@@ -4,7 +4,9 @@
 //! and against the host's simulated parts.
 //!
 //! - [`mprls`]: Honeywell MPRLS0025PA pressure sensors, six of them behind a
-//!   TCA9548A mux (via the `xca9548a` crate).
+//!   TCA9548A mux.
+//! - [`mux`]: the TCA9548A, its selection read back before every
+//!   transaction, a stuck bus recovered; the start-up scan.
 //! - [`lpi2c`]: the Teensy's I²C controller's errors, classified by status bit.
 //! - [`tmcl`]: the Trinamic TMCM-6214 pump controller's TMCL protocol.
 //! - [`fault`]: the device's faults and the names of every status bit.
@@ -25,6 +27,7 @@ pub mod fault;
 pub mod link;
 pub mod lpi2c;
 pub mod mprls;
+pub mod mux;
 pub mod tmcl;
 
 pub use clock::Clock;

@@ -12,6 +12,8 @@
 
 use embedded_hal::i2c::{ErrorKind, NoAcknowledgeSource};
 
+use crate::mux::BusErrorClass;
+
 /// A failed LPI2C transfer: the raw MSR bits at the moment it failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Lpi2cError(pub u32);
@@ -88,5 +90,11 @@ impl embedded_hal::i2c::Error for Lpi2cError {
             Lpi2cFault::PinLowTimeout | Lpi2cFault::BusBusy => ErrorKind::Bus,
             Lpi2cFault::FifoError | Lpi2cFault::Other => ErrorKind::Other,
         }
+    }
+}
+
+impl BusErrorClass for Lpi2cError {
+    fn is_stuck(&self) -> bool {
+        self.is_pin_low_timeout()
     }
 }

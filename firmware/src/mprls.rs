@@ -10,20 +10,16 @@
 //! public drivers for this part wait forever, drop read errors, or test the
 //! saturation bit with a mask that never matches.
 //!
-//! Six sensors share address 0x18, one per channel of a TCA9548A. An
-//! `Mprls` works over an `xca9548a` split proxy unchanged. The proxy caches
-//! the selected mask and writes the 1-byte select (`<ch mask>` to the mux's
-//! address) only when the channel changes, as a separate transaction before
-//! the sensor's. Reading a sensor's last conversion and then starting its
-//! next one on the same channel thus costs one select per sensor per cycle.
-//! A NACK of the mux comes back exactly like a NACK of the sensor
-//! (`xca9548a::Error::I2C(e)`); [`find_sensors`] selects with the mux
-//! itself, so at start-up the two are told apart.
+//! Six sensors share address 0x18, one per channel of a TCA9548A: an
+//! `Mprls` works unchanged over a [`crate::mux::Channel`], which selects
+//! and reads back the channel before every transaction (why, and the bus
+//! time that costs, is in [`crate::mux`]). The bus errors the driver
+//! passes on are then the mux's, which say whether the sensor, the mux or
+//! the bus failed.
 
 use core::task::Poll;
 
 use embedded_hal::i2c::{Error as _, ErrorKind, I2c};
-use xca9548a::Xca9548a;
 
 use crate::clock::Clock;
 
@@ -274,89 +270,4 @@ impl Conversion {
             result => Poll::Ready(result),
         }
     }
-}
-
-/// Why a mux scan stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ScanError<E> {
-    /// Channel numbers go 0..=7 on a TCA9548A.
-    InvalidChannel(u8),
-    /// The mux did not take the channel selection (a missing mux is
-    /// `ErrorKind::NoAcknowledge` here).
-    Select {
-        /// The channel being selected.
-        channel: u8,
-        /// The bus error.
-        error: E,
-    },
-    /// A bus error other than a NACK while probing a channel.
-    Probe {
-        /// The channel being probed.
-        channel: u8,
-        /// The bus error.
-        error: E,
-    },
-    /// xca9548a found its internal `RefCell` already borrowed. It cannot be
-    /// while the scan holds `&mut` to the mux, but it is a value of that
-    /// crate's error type, so it is passed on rather than unwrapped.
-    MuxInUse,
-}
-
-impl<E: core::fmt::Debug> core::fmt::Display for ScanError<E> {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::InvalidChannel(c) => write!(f, "no mux channel {c}"),
-            Self::Select { channel, error } => {
-                write!(f, "mux did not select channel {channel}: {error:?}")
-            }
-            Self::Probe { channel, error } => {
-                write!(f, "bus error probing channel {channel}: {error:?}")
-            }
-            Self::MuxInUse => f.write_str("mux in use"),
-        }
-    }
-}
-
-impl<E> ScanError<E> {
-    fn from_mux(error: xca9548a::Error<E>, wrap: impl FnOnce(E) -> Self) -> Self
-    where
-        E: core::fmt::Debug,
-    {
-        match error {
-            xca9548a::Error::I2C(e) => wrap(e),
-            xca9548a::Error::CouldNotAcquireDevice => Self::MuxInUse,
-        }
-    }
-}
-
-/// Finds which of `channels` have an MPRLS answering at `address`.
-///
-/// Selects each channel with the mux itself (so a mux that does not answer
-/// is told apart from an empty channel), then probes with a 1-byte status
-/// read. Returns a mask with bit `ch` set for each channel that answered.
-/// The mux is left on the last channel probed, and xca9548a's cache of the
-/// selection stays true, so split proxies made afterwards behave.
-pub fn find_sensors<I2C>(
-    mux: &mut Xca9548a<I2C>,
-    channels: &[u8],
-    address: u8,
-) -> Result<u8, ScanError<I2C::Error>>
-where
-    I2C: I2c,
-{
-    let mut present = 0u8;
-    for &channel in channels {
-        let bit = 1u8
-            .checked_shl(u32::from(channel))
-            .ok_or(ScanError::InvalidChannel(channel))?;
-        mux.select_channels(bit)
-            .map_err(|e| ScanError::from_mux(e, |error| ScanError::Select { channel, error }))?;
-        let answered = Mprls::new(&mut *mux, address)
-            .probe()
-            .map_err(|e| ScanError::from_mux(e, |error| ScanError::Probe { channel, error }))?;
-        if answered.is_some() {
-            present |= bit;
-        }
-    }
-    Ok(present)
 }
