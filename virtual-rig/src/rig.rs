@@ -12,15 +12,15 @@ use firmware::{
     Cycle, Device, DeviceConfig,
     alarm::AlarmOutput,
     mprls::{self, Mprls},
+    mux::{Channel, Tca9548a},
     tmcl::SyringeGeometry,
 };
-use xca9548a::{I2cSlave, SlaveAddr, Xca9548a};
 
 use crate::{
     SimPin, SimTime,
     plant::{Plant, Script, TruthSample},
     pumps::{PumpFaults, SimTmcm},
-    sensors::{SensorFaults, SimBus},
+    sensors::{BusFaults, MUX_ADDRESS, SensorFaults, SimBus},
 };
 
 /// The rig's syringes: a 1 mL syringe of 4.61 mm bore on a 0.5 mm lead
@@ -29,12 +29,13 @@ pub fn syringe() -> SyringeGeometry {
     SyringeGeometry::from_mechanics(4.61, 0.5, 200, 256)
 }
 
-type Sensor = I2cSlave<'static, Xca9548a<SimBus>, SimBus>;
+type Sensor = Channel<'static, SimBus>;
 
 /// Injects faults into a running rig.
 #[derive(Clone)]
 pub struct Injector {
     sensors: Rc<RefCell<Vec<SensorFaults>>>,
+    bus: Rc<Cell<BusFaults>>,
     pumps: Rc<Cell<PumpFaults>>,
 }
 
@@ -42,6 +43,13 @@ impl Injector {
     /// Changes sensor `i`'s faults (0-based); `false` if there is no such sensor.
     pub fn sensor(&self, i: usize, change: impl FnOnce(&mut SensorFaults)) -> bool {
         self.sensors.borrow_mut().get_mut(i).map(change).is_some()
+    }
+
+    /// Changes the mux's and the bus's faults.
+    pub fn bus(&self, change: impl FnOnce(&mut BusFaults)) {
+        let mut f = self.bus.get();
+        change(&mut f);
+        self.bus.set(f);
     }
 
     /// Changes the pump controller's faults.
@@ -98,26 +106,21 @@ impl<const N: usize> Rig<N> {
         let plant = Rc::new(RefCell::new(Plant::new(truth, script)));
         let injector = Injector {
             sensors: Rc::new(RefCell::new(vec![SensorFaults::default(); N])),
+            bus: Rc::new(Cell::new(BusFaults::default())),
             pumps: Rc::new(Cell::new(PumpFaults::default())),
         };
-        let bus = SimBus::new(time.clone(), plant.clone(), injector.sensors.clone());
+        let bus = SimBus::new(
+            time.clone(),
+            plant.clone(),
+            injector.sensors.clone(),
+            injector.bus.clone(),
+        );
         // The device borrows the mux's channels for as long as it runs: the
         // rig lives for the process (or the test), so the mux may too.
-        let mux: &'static Xca9548a<SimBus> =
-            Box::leak(Box::new(Xca9548a::new(bus, SlaveAddr::default())));
-        let p = mux.split();
-        let mut channels = [
-            p.i2c0, p.i2c1, p.i2c2, p.i2c3, p.i2c4, p.i2c5, p.i2c6, p.i2c7,
-        ]
-        .into_iter();
-        let sensors: [Mprls<Sensor>; N] = core::array::from_fn(|_| {
-            Mprls::new(
-                channels
-                    .next()
-                    .expect("N ≤ 8 channels, checked by PositionPoller"),
-                mprls::DEFAULT_ADDRESS,
-            )
-        });
+        let mux: &'static Tca9548a<SimBus> = Box::leak(Box::new(Tca9548a::new(bus, MUX_ADDRESS)));
+        let sensors: [Mprls<Sensor>; N] = mux
+            .channels()
+            .map(|channel| Mprls::new(channel, mprls::DEFAULT_ADDRESS));
         let syringes = [syringe(); N];
         let tmcm = SimTmcm::new(
             time.clone(),
