@@ -17,7 +17,7 @@ use firmware::{
     mux::{self, Channel, Diagnose, Diagnosis, RecoverableBus, Tca9548a, find_sensors},
 };
 use virtual_rig::{
-    Plant, Script, SimTime,
+    MemoryPort, Plant, Rig, Script, SimTime,
     sensors::{BusFaults, CONVERSION_US, MUX_ADDRESS, SensorFaults, SimBus},
 };
 
@@ -49,14 +49,18 @@ struct Parts {
     bus: Rc<Cell<BusFaults>>,
 }
 
-/// Six sensors at rest (the script never leaves it) with `noise_kpa`.
-fn sim(noise_kpa: f64) -> (SimBus, Parts) {
-    let calibration = Calibration {
+fn calibration() -> Calibration<f64> {
+    Calibration {
         version: CALIBRATION_VERSION,
         id: 1,
         sensor_range_kpa: [0.0, 172.369],
         actuators: (0..SENSORS).map(actuator).collect(),
-    };
+    }
+}
+
+/// Six sensors at rest (the script never leaves it) with `noise_kpa`.
+fn sim(noise_kpa: f64) -> (SimBus, Parts) {
+    let calibration = calibration();
     let script = Script {
         rest_s: 1e9,
         noise_kpa,
@@ -344,4 +348,50 @@ fn six_checked_sensors_fit_in_one_conversion() {
     assert_eq!(cycle_us, 6 * 413);
     assert!(cycle_us < CONVERSION_US);
     assert_eq!(mux.release().transactions, 6 * 3 + 6 * 6);
+}
+
+/// The device on the rig: each bus fault raises the alarm within a cycle,
+/// no sensor reports a pressure meanwhile, and it clears by itself.
+fn device_round_trip(inject: impl Fn(&mut BusFaults, bool)) {
+    let cal = calibration();
+    let script = Script {
+        translation_mm: 0.0,
+        rotation_deg: 0.0,
+        ..Script::default()
+    };
+    let mut rig: Rig<SENSORS> = Rig::new(cal.clone(), &cal, script, |_| {}).unwrap();
+    let (_host, mut port) = MemoryPort::pair(1 << 20);
+    let settled = rig.run(4_000_000, 100, &mut port);
+    let last = settled.last().unwrap();
+    assert!(last.faults.is_empty() && !last.alarm, "{:?}", last.faults);
+    rig.injector().bus(|f| inject(f, true));
+    let during = rig.run(200_000, 100, &mut port);
+    for c in &during {
+        assert!(!c.faults.is_empty() && c.alarm, "{:?}", c.faults);
+        assert!(
+            c.reading.pressures_kpa[..SENSORS]
+                .iter()
+                .all(|p| p.is_nan()),
+            "{:?}",
+            c.reading.pressures_kpa
+        );
+    }
+    rig.injector().bus(|f| inject(f, false));
+    let after = rig.run(500_000, 100, &mut port);
+    let cleared = after
+        .iter()
+        .position(|c| c.faults.is_empty())
+        .expect("the fault clears by itself");
+    assert!(cleared <= 12, "cleared after {cleared} cycles");
+    assert!(!after.last().unwrap().alarm);
+}
+
+#[test]
+fn the_device_on_a_wrong_mux_raises_the_alarm_and_reads_nothing() {
+    device_round_trip(|f, on| f.mux_wrong = on);
+}
+
+#[test]
+fn the_device_on_a_stuck_bus_raises_the_alarm_and_recovers_by_itself() {
+    device_round_trip(|f, on| f.stuck = on);
 }
