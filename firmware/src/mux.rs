@@ -27,7 +27,8 @@
 //!
 //! A stuck bus (a device holding SDA low after a brown-out mid-byte) fails
 //! every transaction with a pin-low timeout, each costing the timeout
-//! (1 ms on the board). The driver then stops using the bus: every
+//! (1 ms on the board: six sensors would spend 6 ms a cycle on it). The
+//! driver then stops using the bus: every
 //! transaction is [`Error::BusStuck`] without touching it, and at growing
 //! intervals one of them calls [`RecoverableBus::recover`] instead. Once
 //! that frees the bus, transactions go through again by themselves. See
@@ -43,14 +44,19 @@ use crate::mprls::Mprls;
 pub const DEFAULT_ADDRESS: u8 = 0x70;
 /// Channels 0..=7.
 pub const CHANNELS: usize = 8;
-/// Most transactions refused between two attempts at recovery. After the
-/// n-th failed attempt in a row (n = 0 when the bus first sticks), the next
-/// 2^n − 1 transactions are refused: 0, 1, 3, 7, 15, 31, then 63 each time.
-/// With six sensors tried once a 5 ms cycle while stuck, that is one
-/// recovery per cycle at first and at least one every 11 cycles (55 ms)
-/// later: a freed bus is back within 64 transactions.
-pub const RECOVERY_WAIT_MAX: u16 = 63;
-const RECOVERY_STEPS_MAX: u8 = 6;
+/// Most transactions refused between two attempts at recovery. The first
+/// transaction after the bus is found stuck tries to recover it; after the
+/// n-th failed attempt in a row the next 2^n − 1 are refused (1, 3, 7, 15,
+/// then 31 each time), at no bus time. The device loop tries each of six
+/// sensors once a 5 ms cycle while the bus is stuck: recovery every cycle
+/// at first, then at least once every 6 cycles (30 ms), so a freed bus is
+/// back within 32 transactions. A transaction that gets through (or fails
+/// otherwise than stuck) starts the sequence afresh. A failed recovery
+/// costs little (nine clocks, a reset); the back-off keeps a bus that
+/// stays stuck from being reset over and over, each time one the device
+/// loop's sensors is tried.
+pub const RECOVERY_WAIT_MAX: u16 = 31;
+const RECOVERY_STEPS_MAX: u8 = 5;
 const _: () = assert!(RECOVERY_WAIT_MAX == (1 << RECOVERY_STEPS_MAX) - 1);
 
 /// A bus that can be freed when a device holds a line low.
@@ -141,7 +147,7 @@ impl<E: embedded_hal::i2c::Error> Diagnose for Error<E> {
 impl<E: core::fmt::Debug> core::fmt::Display for Error<E> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::Mux(e) => write!(f, "mux select failed: {e:?}"),
+            Self::Mux(e) => write!(f, "mux select or read-back failed: {e:?}"),
             Self::Mismatch { wanted, read } => {
                 write!(f, "mux reads back {read:#010b}, {wanted:#010b} written")
             }
@@ -166,7 +172,8 @@ enum Health {
 struct Shared<I2C> {
     bus: I2C,
     health: Health,
-    /// Stuck episodes since the bus last carried a transaction.
+    /// Times found stuck or not freed since a transaction last got through
+    /// (or failed otherwise): the step of the back-off.
     episodes: u8,
 }
 

@@ -389,7 +389,10 @@ fn a_stuck_bus_is_refused_without_the_bus_and_recovered_with_back_off() {
 
 #[test]
 fn the_back_off_is_capped() {
-    let mut recoveries = vec![false; 9];
+    let max = usize::from(RECOVERY_WAIT_MAX);
+    assert_eq!(max, 31);
+    let gaps = [1, 3, 7, 15, max, max, max, max, max];
+    let mut recoveries = vec![false; gaps.len()];
     recoveries.push(true);
     let expected = [
         select(0).with_error(STUCK),
@@ -401,11 +404,11 @@ fn the_back_off_is_capped() {
     {
         let mut s = sensor(&mux, 0);
         assert!(s.start_conversion().is_err());
-        let calls = starts(&mut s, &recovered, 1 + 1 + 3 + 7 + 15 + 31 + 63 * 4 + 9);
+        let calls_n = 1 + gaps.iter().map(|g| g + 1).sum::<usize>();
+        let calls = starts(&mut s, &recovered, calls_n);
         let at = recovering(&calls);
         let refused: Vec<usize> = at.windows(2).map(|w| w[1] - w[0] - 1).collect();
-        let max = usize::from(RECOVERY_WAIT_MAX);
-        assert_eq!(refused, [1, 3, 7, 15, 31, max, max, max, max]);
+        assert_eq!(refused, gaps);
         assert_eq!(calls.last(), Some(&(true, true)));
     }
     done(mux);

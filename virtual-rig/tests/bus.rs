@@ -247,8 +247,9 @@ fn a_stuck_bus_is_bus_stuck_on_every_sensor_within_one_cycle_and_recovers_by_its
         let outcomes = cycle(&mut sensors, &mut conversions, &parts.time);
         assert_eq!(outcomes, [Outcome::Failed(Diagnosis::BusStuck); SENSORS]);
     }
-    // Refused transactions cost no bus time; only the one that found the
-    // bus stuck (1 ms) and the recoveries did.
+    // Refused transactions cost no bus time: only the one that found the
+    // bus stuck (1 ms, the pin-low timeout) and the recoveries (25 µs each)
+    // did; a second transaction on the stuck bus would cost another 1 ms.
     let stuck_us = parts.time.now_us() - stuck_from_us;
     assert!(
         stuck_us < STUCK_CYCLES * CONVERSION_US + 2_000,
@@ -259,12 +260,17 @@ fn a_stuck_bus_is_bus_stuck_on_every_sensor_within_one_cycle_and_recovers_by_its
     let back = (1..=10)
         .find(|_| all_at_their_own_pressure(&cycle(&mut sensors, &mut conversions, &parts.time)))
         .expect("the bus came back by itself");
-    // At most 64 transactions (12 a cycle) until a recovery is tried, one
-    // cycle to start the conversions again, one to read them.
+    // At most 32 transactions (6 a cycle: the starts) until a recovery is
+    // tried, one cycle to start the conversions again, one to read them.
     assert!(back <= 8, "back after {back} cycles");
     let bus = mux.release();
-    // 480 transactions refused while stuck, a handful of recoveries tried.
-    assert!(bus.recoveries <= 12, "{} recoveries", bus.recoveries);
+    // 240 transactions while stuck, at most one recovery every 32 after
+    // the first five.
+    assert!(
+        bus.recoveries <= 5 + 240 / 32 + 1,
+        "{} recoveries",
+        bus.recoveries
+    );
 }
 
 #[test]
