@@ -4,7 +4,10 @@
 //! and against the host's simulated parts.
 //!
 //! - [`mprls`]: Honeywell MPRLS0025PA pressure sensors, six of them behind a
-//!   TCA9548A mux (via the `xca9548a` crate).
+//!   TCA9548A mux.
+//! - [`mux`]: the TCA9548A, its selection read back before every
+//!   transaction, a stuck bus recovered; the start-up scan.
+//! - [`lpi2c`]: the Teensy's I²C controller's errors, classified by status bit.
 //! - [`tmcl`]: the Trinamic TMCM-6214 pump controller's TMCL protocol.
 //! - [`device`]: the device loop: sample → estimate → alarm → frame.
 //! - [`alarm`]: the alarm's pins (the latch is `estimator_core`'s).
@@ -20,7 +23,9 @@ pub mod alarm;
 pub mod clock;
 pub mod device;
 pub mod link;
+pub mod lpi2c;
 pub mod mprls;
+pub mod mux;
 pub mod tmcl;
 
 pub use clock::Clock;
