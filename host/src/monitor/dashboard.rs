@@ -25,7 +25,7 @@ use ratatui::{
 
 use super::{
     display::{num, status_text},
-    state::{ADMISSIBLE_RADIUS_MM, Connection, MonitorState},
+    state::{Connection, MonitorState},
 };
 
 /// Force at which an actuator's bar is full, unless a force is larger.
@@ -98,10 +98,7 @@ fn title_line(state: &MonitorState, view: &View) -> Paragraph<'static> {
     match &state.device {
         Some(d) => {
             parts.push(format!("firmware {}", d.firmware_version));
-            parts.push(match d.calibration_id {
-                0 => "no calibration".to_string(),
-                id => format!("calibration {id}"),
-            });
+            parts.push(state.calibration_text());
             parts.push(format!("{} actuators", d.n_actuators));
         }
         None => parts.push("waiting for the device's hello".to_string()),
@@ -112,13 +109,11 @@ fn title_line(state: &MonitorState, view: &View) -> Paragraph<'static> {
 
 fn alarm_banner(state: &MonitorState, current: Option<&EstimateFrame>) -> Paragraph<'static> {
     let faults = status_text(state.status_word());
+    let radius = state.settings().admissible_radius_mm;
     let (word, colors, details) = match current {
         Some(f) if f.alarm => {
-            let why = if f.tip_mm > ADMISSIBLE_RADIUS_MM {
-                format!(
-                    "tip {} mm beyond {ADMISSIBLE_RADIUS_MM} mm",
-                    num(f.tip_mm, 2)
-                )
+            let why = if f.tip_mm > radius {
+                format!("tip {} mm beyond {radius} mm", num(f.tip_mm, 2))
             } else if f.status != 0 {
                 "estimate not trusted".to_string()
             } else {
@@ -127,15 +122,15 @@ fn alarm_banner(state: &MonitorState, current: Option<&EstimateFrame>) -> Paragr
             ("ALARM", (Color::White, Color::Red), [why, faults])
         }
         Some(f) => {
-            let tip = format!(
-                "tip {} mm within {ADMISSIBLE_RADIUS_MM} mm",
-                num(f.tip_mm, 2)
-            );
+            let tip = format!("tip {} mm within {radius} mm", num(f.tip_mm, 2));
             ("OK", (Color::Black, Color::Green), [tip, faults])
         }
         None => {
-            let why = match &state.connection {
-                Some(Connection::Disconnected(p)) => format!("disconnected from {p}; retrying"),
+            let why = match (&state.connection, state.unverified()) {
+                (Some(Connection::Disconnected(p)), _) => {
+                    format!("disconnected from {p}; retrying")
+                }
+                (_, Some(why)) => why,
                 _ if state.latest.is_some() => "no frame for over half a second".to_string(),
                 _ => "no frame received yet".to_string(),
             };
@@ -286,7 +281,8 @@ fn tip_canvas(
     state: &MonitorState,
     current: Option<&EstimateFrame>,
 ) {
-    let radius = f64::from(ADMISSIBLE_RADIUS_MM);
+    let radius_mm = state.settings().admissible_radius_mm;
+    let radius = f64::from(radius_mm);
     let farthest = state
         .trail
         .iter()
@@ -304,7 +300,7 @@ fn tip_canvas(
         .map(|[x, y]| (f64::from(*x), f64::from(*y)))
         .collect();
     let now = current.and_then(|_| trail.last().copied());
-    let outside = current.is_some_and(|f| f.tip_mm > ADMISSIBLE_RADIUS_MM);
+    let outside = current.is_some_and(|f| f.tip_mm > radius_mm);
     let canvas = Canvas::default()
         .block(Block::bordered().title(" tip (mm) "))
         .marker(Marker::Braille)
@@ -357,6 +353,16 @@ fn device_panel(state: &MonitorState) -> Paragraph<'static> {
         Span::raw(faults).red().bold()
     };
     let mut lines = vec![Line::from(vec![Span::raw(" faults  "), faults])];
+    if let Some((before, after)) = state.calibration_changed {
+        let restarts = state.frames.restarts;
+        lines.push(
+            Line::from(format!(
+                " CALIBRATION CHANGED from {before:08x} to {after:08x} ({restarts} restarts)"
+            ))
+            .red()
+            .bold(),
+        );
+    }
     for (level, text) in &state.log {
         let label = format!(" {:<7} {text}", format!("{level:?}").to_lowercase());
         lines.push(match level {

@@ -8,8 +8,8 @@ use std::{
     time::{Duration, Instant},
 };
 
-use estimator_core::settings::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_LEVER_MM};
-use protocol::{DecoderStats, DeviceMessage, EstimateFrame, LogLevel};
+use estimator_core::Settings;
+use protocol::{CalibrationSource, DecoderStats, DeviceMessage, DeviceState, EstimateFrame, LogLevel};
 
 use super::display::printable;
 
@@ -21,9 +21,6 @@ const LOG_LINES: usize = 3;
 const RATE_WINDOW: Duration = Duration::from_secs(1);
 /// Without a frame for this long, the last estimate is stale: not known safe.
 const STALE_AFTER: Duration = Duration::from_millis(500);
-
-/// The tip deflection beyond which the device alarms (mm), drawn on screen.
-pub const ADMISSIBLE_RADIUS_MM: f32 = DEFAULT_ADMISSIBLE_RADIUS_MM as f32;
 
 /// Who the device says it is (its `Hello`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -45,7 +42,7 @@ pub struct FrameCounts {
     pub received: u64,
     /// Frames missing from the sequence (gaps in `seq`).
     pub lost: u64,
-    /// Times `seq` went backwards: the device restarted.
+    /// Times the device restarted (`seq` or its clock went backwards).
     pub restarts: u64,
     /// Times the alarm rose (an alarm already up in the first frame counts).
     pub alarms: u64,
@@ -87,6 +84,14 @@ pub enum Connection {
 pub struct MonitorState {
     /// From the device's last `Hello`.
     pub device: Option<DeviceInfo>,
+    /// What the device said it runs with, last.
+    pub device_state: Option<DeviceState>,
+    /// The calibration the operator wants in use (`monitor --calibration`):
+    /// until the device reports it, nothing is shown as safe.
+    pub expected_calibration: Option<u32>,
+    /// The calibration changed under this session (a restart lost an
+    /// upload, or someone else uploaded): what it was and what it became.
+    pub calibration_changed: Option<(u32, u32)>,
     /// The last estimate.
     pub latest: Option<EstimateFrame>,
     /// When the last estimate arrived.
@@ -113,6 +118,9 @@ impl Default for MonitorState {
     fn default() -> Self {
         Self {
             device: None,
+            device_state: None,
+            expected_calibration: None,
+            calibration_changed: None,
             latest: None,
             latest_at: None,
             device_faults: 0,
@@ -157,19 +165,34 @@ impl MonitorState {
                     device.calibration_id = *id;
                 }
             }
+            DeviceMessage::State(state) => self.device_state(state),
             DeviceMessage::CalibrationRefused { .. }
             | DeviceMessage::SettingsAck
             | DeviceMessage::SettingsRefused { .. }
-            | DeviceMessage::Pong { .. }
-            | DeviceMessage::State(_) => {}
+            | DeviceMessage::Pong { .. } => {}
         }
+    }
+
+    fn device_state(&mut self, state: &DeviceState) {
+        if let Some(before) = &self.device_state
+            && before.calibration_id != state.calibration_id
+        {
+            self.calibration_changed = Some((before.calibration_id, state.calibration_id));
+        }
+        if let Some(device) = &mut self.device {
+            device.calibration_id = state.calibration_id;
+        }
+        self.device_state = Some(*state);
     }
 
     fn estimate(&mut self, frame: &EstimateFrame, now: Instant) {
         let f = &mut self.frames;
+        let restarted = self.latest.as_ref().is_some_and(|l| frame.t_us < l.t_us);
         match self.last_seq {
-            Some(last) if frame.seq > last => f.lost += u64::from(frame.seq - last - 1),
-            Some(last) if frame.seq < last => f.restarts += 1,
+            Some(last) if frame.seq > last && !restarted => {
+                f.lost += u64::from(frame.seq - last - 1);
+            }
+            Some(last) if frame.seq <= last || restarted => f.restarts += 1,
             _ => {}
         }
         self.last_seq = Some(frame.seq);
@@ -182,7 +205,7 @@ impl MonitorState {
         if self.trail.len() == TRAIL_LEN {
             self.trail.pop_front();
         }
-        if let Some(tip) = tip_position(frame) {
+        if let Some(tip) = tip_position(frame, self.settings().lever_mm) {
             self.trail.push_back(tip);
         }
         while self
@@ -206,13 +229,55 @@ impl MonitorState {
             / RATE_WINDOW.as_secs_f64()
     }
 
-    /// The last estimate, if it is recent enough at `now` to be shown as current.
+    /// The last estimate, if it is recent enough at `now` to be shown as
+    /// current, and made with the calibration the operator asked for.
     pub fn current(&self, now: Instant) -> Option<&EstimateFrame> {
         let fresh = self
             .latest_at
             .is_some_and(|t| now.saturating_duration_since(t) < STALE_AFTER);
         let connected = matches!(self.connection, None | Some(Connection::Connected(_)));
-        self.latest.as_ref().filter(|_| fresh && connected)
+        let verified = self.unverified().is_none();
+        self.latest.as_ref().filter(|_| fresh && connected && verified)
+    }
+
+    /// Why the device's estimates cannot be trusted whatever they say: it
+    /// runs another calibration than the one asked for.
+    pub fn unverified(&self) -> Option<String> {
+        let wanted = self.expected_calibration?;
+        let in_use = self.device_state.as_ref().map(|s| s.calibration_id);
+        match in_use {
+            Some(id) if id == wanted => None,
+            Some(id) => Some(format!(
+                "calibration {id:08x} in use, not {wanted:08x}: uploading"
+            )),
+            None => Some(format!("calibration {wanted:08x} not confirmed yet")),
+        }
+    }
+
+    /// The settings the device runs with (the defaults until it says).
+    pub fn settings(&self) -> Settings<f32> {
+        self.device_state
+            .as_ref()
+            .map_or_else(Settings::default, |s| s.settings)
+    }
+
+    /// The calibration in use and where it came from, for the title.
+    pub fn calibration_text(&self) -> String {
+        let Some(s) = &self.device_state else {
+            return match &self.device {
+                Some(d) if d.calibration_id != 0 => format!("calibration {:08x}", d.calibration_id),
+                _ => "calibration unknown".to_string(),
+            };
+        };
+        match s.calibration_source {
+            CalibrationSource::None => "NO CALIBRATION".to_string(),
+            CalibrationSource::CompiledIn => {
+                format!("calibration {:08x} (compiled in)", s.calibration_id)
+            }
+            CalibrationSource::Uploaded => {
+                format!("calibration {:08x} (uploaded, lost on reset)", s.calibration_id)
+            }
+        }
     }
 
     /// Every status bit now set: the last frame's, and the device faults of
@@ -241,6 +306,9 @@ impl MonitorState {
         if f.restarts > 0 {
             line += &format!(", {} device restarts", f.restarts);
         }
+        if let Some((before, after)) = self.calibration_changed {
+            line += &format!(", calibration changed from {before:08x} to {after:08x}");
+        }
         if self.reconnects > 0 {
             line += &format!(", {} reconnections", self.reconnects);
         }
@@ -253,13 +321,13 @@ impl MonitorState {
 
 /// Where the needle tip is (mm, in the robot's x-y plane), scaled to the
 /// frame's own `tip_mm` so that the point sits outside the admissible circle
-/// exactly when the device's tip does, whatever lever the device uses.
+/// exactly when the device's tip does.
 ///
-/// The direction is the core's tip vector with the default lever.
-fn tip_position(frame: &EstimateFrame) -> Option<[f32; 2]> {
+/// The direction is the core's tip vector with the device's lever.
+fn tip_position(frame: &EstimateFrame, lever_mm: f32) -> Option<[f32; 2]> {
     let d = &frame.deflection;
     let u = nalgebra::Vector4::new(d.dx_mm, d.dy_mm, d.thx_rad, d.thy_rad);
-    let [x, y] = estimator_core::tip_vector_mm(&u, DEFAULT_LEVER_MM as f32);
+    let [x, y] = estimator_core::tip_vector_mm(&u, lever_mm);
     let norm = x.hypot(y);
     let tip = frame.tip_mm;
     if !(tip.is_finite() && norm.is_finite()) {
