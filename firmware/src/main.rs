@@ -45,7 +45,7 @@ use protocol::LogLevel;
 use teensy4_bsp::{self as bsp, ral};
 use xca9548a::{SlaveAddr, Xca9548a};
 
-use board::{alarm, clock::Micros, tmcl_port::TmclPort, usb::Usb, watchdog::Watchdog};
+use board::{alarm, clock::Micros, i2c::Bus, tmcl_port::TmclPort, usb::Usb, watchdog::Watchdog};
 
 /// Actuators on the rig: sensors, pumps and calibration entries alike.
 const ACTUATORS: usize = 6;
@@ -80,6 +80,7 @@ const _: () = assert!(
 fn main() -> ! {
     let bsp::board::Resources {
         pins,
+        mut gpio1,
         mut gpio2,
         mut gpio4,
         gpt1,
@@ -97,10 +98,11 @@ fn main() -> ! {
     let output = alarm::output(&mut gpio4, pins.p2, &mut gpio2, pins.p13);
     let clock = Micros::start(gpt1);
 
-    let mut mux = Xca9548a::new(
-        board::i2c::open(lpi2c1, pins.p19, pins.p18),
-        SlaveAddr::default(),
-    );
+    let mut bus = Bus::open(lpi2c1, pins.p19, pins.p18, &mut gpio1, pins.p3, &mut gpio4);
+    // A reset in the middle of a transfer leaves a sensor holding SDA, and
+    // the mux on whatever channel it had.
+    let bus_free = bus.recover();
+    let mut mux = Xca9548a::new(bus, SlaveAddr::default());
     let found = mprls::find_sensors(&mut mux, &SENSOR_CHANNELS, mprls::DEFAULT_ADDRESS);
     let parts = mux.split();
     let sensors = [
@@ -122,6 +124,12 @@ fn main() -> ! {
     let config = DeviceConfig::new([syringe; ACTUATORS]);
     let mut device = Device::new(sensors, pumps, output, config, DEFAULT_CALIBRATION);
 
+    if !bus_free {
+        device.log(
+            LogLevel::Error,
+            format_args!("I2C bus still held low after recovery (SCL pin 19, SDA pin 18)"),
+        );
+    }
     match found {
         Ok(mask) => device.log(
             LogLevel::Info,

@@ -4,6 +4,7 @@
 
 pub mod alarm;
 pub mod clock;
+pub mod gpio;
 pub mod i2c;
 pub mod tmcl_port;
 pub mod usb;
