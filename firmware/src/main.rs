@@ -25,11 +25,13 @@
 //! after the last, whatever the sensors do, so [`WATCHDOG_TIMEOUT_MS`]
 //! leaves a margin of eight.
 //!
-//! # Panics
+//! # Panics and CPU faults
 //!
-//! The handler raises the alarm (pin to its active level, LED on) and waits
-//! for the watchdog, which resets the board; the device then boots with the
-//! alarm raised. Wiring and level: [`board::alarm`].
+//! The panic handler, HardFault, MemManage, BusFault, UsageFault and the
+//! default handler all end in `fail`: the alarm raised register by register
+//! (pin to its active level, LED on), then a chip reset, by the watchdog if
+//! it runs, else at once; the device then boots with the alarm raised.
+//! Wiring and level: [`board::alarm`].
 #![no_std]
 #![no_main]
 #![deny(clippy::undocumented_unsafe_blocks)]
@@ -45,7 +47,16 @@ use protocol::LogLevel;
 use teensy4_bsp::{self as bsp, ral};
 use xca9548a::{SlaveAddr, Xca9548a};
 
-use board::{alarm, clock::Micros, i2c::Bus, tmcl_port::TmclPort, usb::Usb, watchdog::Watchdog};
+use cortex_m::peripheral::{SCB, scb::Exception};
+
+use board::{
+    alarm,
+    clock::Micros,
+    i2c::Bus,
+    tmcl_port::TmclPort,
+    usb::Usb,
+    watchdog::{self, Watchdog},
+};
 
 /// Actuators on the rig: sensors, pumps and calibration entries alike.
 const ACTUATORS: usize = 6;
@@ -93,6 +104,17 @@ fn main() -> ! {
     // SAFETY: `t40` took every peripheral instance and dropped RTWDOG's
     // unused (Resources has no watchdog); this is the program's only handle.
     let rtwdog = unsafe { ral::rtwdog::RTWDOG::instance() };
+
+    // MemManage, BusFault and UsageFault run their own handlers rather than
+    // escalate to HardFault, which then still takes a fault inside them.
+    let mut core = cortex_m::Peripherals::take().expect("the core peripherals, taken once here");
+    for fault in [
+        Exception::MemoryManagement,
+        Exception::BusFault,
+        Exception::UsageFault,
+    ] {
+        core.SCB.enable(fault);
+    }
 
     // Raised before anything else can go wrong.
     let output = alarm::output(&mut gpio4, pins.p2, &mut gpio2, pins.p13);
@@ -159,13 +181,60 @@ fn main() -> ! {
     }
 }
 
-/// Leaves the alarm raised and waits, with interrupts off, for the
-/// watchdog to reset the board.
-#[panic_handler]
-fn panic(_: &core::panic::PanicInfo) -> ! {
+/// Where every failure the program cannot handle ends: raises the alarm
+/// register by register, whoever owns the pins, and resets the chip, through
+/// the watchdog when it runs, else at once (SCB AIRCR.SYSRESETREQ).
+fn fail() -> ! {
     cortex_m::interrupt::disable();
     alarm::raise_from_panic();
-    loop {
-        core::hint::spin_loop();
+    if watchdog::is_running() {
+        loop {
+            core::hint::spin_loop();
+        }
     }
+    SCB::sys_reset()
+}
+
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo) -> ! {
+    fail()
+}
+
+// imxrt-rt's linker script (imxrt-link.x) PROVIDEs HardFault as
+// cortex-m-rt's `HardFault_` and the other exceptions as `DefaultHandler_`,
+// loops that leave the alarm as it was: the handlers below take their
+// symbols instead.
+
+/// Every fault the configurable handlers do not take, and any fault inside
+/// them. Called from the vector table, with no trampoline: the stacked frame
+/// is of no use here.
+#[bsp::rt::exception(trampoline = false)]
+unsafe fn HardFault() -> ! {
+    fail()
+}
+
+/// An access the MPU refused (enabled in SHCSR at boot).
+#[bsp::rt::exception]
+fn MemoryManagement() -> ! {
+    fail()
+}
+
+/// A bus error on a load, store or fetch (enabled in SHCSR at boot).
+#[bsp::rt::exception]
+fn BusFault() -> ! {
+    fail()
+}
+
+/// An undefined instruction, an invalid state, a division by zero if
+/// trapped (enabled in SHCSR at boot).
+#[bsp::rt::exception]
+fn UsageFault() -> ! {
+    fail()
+}
+
+/// Any exception or interrupt without a handler of its own (NMI among
+/// them): none is expected, so one means the program is not what it seems.
+#[bsp::rt::exception]
+unsafe fn DefaultHandler(_irqn: i16) -> ! {
+    fail()
 }

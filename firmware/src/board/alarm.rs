@@ -39,12 +39,14 @@ pub fn output(
 }
 
 /// Raises the alarm from anywhere, whoever owns the pins: configures both
-/// pads as GPIO outputs and drives them, register by register.
+/// pads as GPIO outputs and drives them, register by register. For the
+/// panic and fault handlers, which then reset the chip.
 pub fn raise_from_panic() {
     const ALARM: u32 = 1 << <AlarmPin as Pin<4>>::OFFSET;
     const LED: u32 = 1 << <LedPin as Pin<2>>::OFFSET;
-    // SAFETY: called only by the panic handler, with interrupts off, after
-    // which nothing else runs: these aliases of the pads and GPIO ports
+    // SAFETY: called only on the way to a reset (main's `fail`, from the
+    // panic and fault handlers), with interrupts off, after which nothing
+    // that was running resumes: these aliases of the pads and GPIO ports
     // cannot race with their owners. Each write sets only these two pins.
     let (mut alarm_pad, mut led_pad, gpio4, gpio2) = unsafe {
         (

@@ -6,7 +6,19 @@
 //! still take it over. imxrt-rt disables it at reset, so every boot starts
 //! without it until [`Watchdog::start`].
 
+use core::sync::atomic::{AtomicBool, Ordering};
+
 use teensy4_bsp::ral::{self, ccm::CCM, rtwdog::RTWDOG};
+
+/// Set once the watchdog runs, never cleared: the panic and fault handlers
+/// read it to choose between waiting for the watchdog and resetting the
+/// chip themselves.
+static RUNNING: AtomicBool = AtomicBool::new(false);
+
+/// Whether [`Watchdog::start`] has succeeded since reset.
+pub fn is_running() -> bool {
+    RUNNING.load(Ordering::Acquire)
+}
 
 const LPO_HZ: u32 = 32_768;
 /// Written to CNT: unlocks configuration, then refreshes the count.
@@ -52,6 +64,7 @@ impl Watchdog {
                 CMD32EN: CMD32EN_1, CLK: CLK_1, EN: EN_1, UPDATE: UPDATE_1, FLG: FLG_1);
             wait(|| ral::read_reg!(ral::rtwdog, wdog, CS, RCS == RCS_1)).ok_or(NotStarted::Rejected)
         })?;
+        RUNNING.store(true, Ordering::Release);
         Ok(Self(wdog))
     }
 
