@@ -10,6 +10,7 @@
 //! - [`device`]: the device loop: sample → estimate → alarm → frame.
 //! - [`alarm`]: the alarm latch with hysteresis, and its pins.
 //! - [`link`]: framed messages to and from the host, never blocking.
+//! - [`reset_cause`]: why the chip last reset, from its reset controller's bits.
 //!
 //! Nothing here blocks: every call is one bounded transfer or a poll that
 //! returns `Pending`, and every wait has a deadline on the [`Clock`].
@@ -23,6 +24,7 @@ pub mod device;
 pub mod fault;
 pub mod link;
 pub mod mprls;
+pub mod reset_cause;
 pub mod tmcl;
 
 pub use clock::Clock;

@@ -17,13 +17,19 @@
 //! long), work at fixed rates rather than as the sensors finish, or
 //! several interrupt-driven parts that share state and need priorities.
 //!
-//! # The watchdog
+//! # The watchdog and the reset cause
 //!
-//! Fed once per completed cycle, not per pass: a loop that still spins but
-//! no longer completes cycles has stopped the alarm's work as surely as a
-//! hung one. The device ends a cycle at the latest `max_cycle_us` (12 ms)
-//! after the last, whatever the sensors do, so [`WATCHDOG_TIMEOUT_MS`]
-//! leaves a margin of eight.
+//! Started right after the alarm pin, with [`BOOT_WATCHDOG_TIMEOUT_MS`],
+//! so that a hang in the bus recovery, the sensor scan, the calibration's
+//! decode or USB set-up resets the chip; tightened to
+//! [`WATCHDOG_TIMEOUT_MS`] before the loop. Fed once per completed cycle,
+//! not per pass: a loop that still spins but no longer completes cycles has
+//! stopped the alarm's work as surely as a hung one. The device ends a
+//! cycle at the latest `max_cycle_us` (12 ms) after the last, whatever the
+//! sensors do, so the timeout leaves a margin of eight.
+//!
+//! Why the chip last reset (SRC_SRSR, read and cleared at boot) is logged
+//! at boot, a warning when it follows a failure.
 //!
 //! # Panics and CPU faults
 //!
@@ -41,6 +47,7 @@ mod board;
 use firmware::{
     Device, DeviceConfig,
     mprls::{self, Mprls},
+    reset_cause,
     tmcl::SyringeGeometry,
 };
 use protocol::LogLevel;
@@ -77,6 +84,9 @@ const MICROSTEPS: u16 = 256;
 
 /// No completed cycle for this long resets the board.
 const WATCHDOG_TIMEOUT_MS: u32 = 100;
+/// Until the loop starts: boot (bus recovery, sensor scan, calibration
+/// decode, USB set-up) takes milliseconds, and none of it may hang.
+const BOOT_WATCHDOG_TIMEOUT_MS: u32 = 1_000;
 
 /// The compiled-in default calibration (postcard `Calibration<f32>`, made
 /// by build.rs); an upload from the host replaces it until reset.
@@ -101,9 +111,10 @@ fn main() -> ! {
         mut ccm,
         ..
     } = bsp::board::t40(bsp::board::instances());
-    // SAFETY: `t40` took every peripheral instance and dropped RTWDOG's
-    // unused (Resources has no watchdog); this is the program's only handle.
-    let rtwdog = unsafe { ral::rtwdog::RTWDOG::instance() };
+    // SAFETY: `t40` took every peripheral instance and dropped RTWDOG's and
+    // SRC's unused (Resources has neither); these are the program's only
+    // handles.
+    let (rtwdog, mut src) = unsafe { (ral::rtwdog::RTWDOG::instance(), ral::src::SRC::instance()) };
 
     // MemManage, BusFault and UsageFault run their own handlers rather than
     // escalate to HardFault, which then still takes a fault inside them.
@@ -118,6 +129,11 @@ fn main() -> ! {
 
     // Raised before anything else can go wrong.
     let output = alarm::output(&mut gpio4, pins.p2, &mut gpio2, pins.p13);
+    // Then the watchdog, before the bus, the calibration and USB, any of
+    // which could hang.
+    let started = Watchdog::start::<BOOT_WATCHDOG_TIMEOUT_MS>(rtwdog, &mut ccm, &mut src);
+    let reset = board::reset::take(&mut src);
+    let reset_cause = reset_cause::decode_srsr(reset.bits);
     let clock = Micros::start(gpt1);
 
     let mut bus = Bus::open(lpi2c1, pins.p19, pins.p18, &mut gpio1, pins.p3, &mut gpio4);
@@ -146,6 +162,18 @@ fn main() -> ! {
     let config = DeviceConfig::new([syringe; ACTUATORS]);
     let mut device = Device::new(sensors, pumps, output, config, DEFAULT_CALIBRATION);
 
+    let level = if reset_cause.after_failure() {
+        LogLevel::Warn
+    } else {
+        LogLevel::Info
+    };
+    device.log(
+        level,
+        format_args!(
+            "reset cause: {reset_cause:?} (SRC_SRSR {:#05x}, left set {:#05x})",
+            reset.bits, reset.stuck
+        ),
+    );
     if !bus_free {
         device.log(
             LogLevel::Error,
@@ -163,13 +191,29 @@ fn main() -> ! {
         Err(e) => device.log(LogLevel::Error, format_args!("sensor scan failed: {e}")),
     }
 
-    let mut watchdog = match Watchdog::start::<WATCHDOG_TIMEOUT_MS>(rtwdog, &mut ccm) {
-        Ok(watchdog) => Some(watchdog),
-        Err(e) => {
-            device.log(LogLevel::Error, format_args!("watchdog not started: {e:?}"));
-            None
+    // Fed even if left at the boot timeout: it still resets a hung loop,
+    // later. Not running at the loop's timeout is a fault of its own.
+    let (mut watchdog, tightened) = match started {
+        Ok(mut watchdog) => {
+            let tightened = watchdog.set_timeout::<WATCHDOG_TIMEOUT_MS>();
+            (Some(watchdog), tightened)
         }
+        Err(e) => (None, Err(e)),
     };
+    let watchdog_running = tightened.is_ok();
+    if watchdog_running {
+        device.log(
+            LogLevel::Info,
+            format_args!("watchdog running: {WATCHDOG_TIMEOUT_MS} ms"),
+        );
+    } else if let Err(e) = tightened {
+        let text = if watchdog.is_some() {
+            "watchdog left at its boot timeout"
+        } else {
+            "watchdog not started: a hung loop is never reset"
+        };
+        device.log(LogLevel::Error, format_args!("{text}: {e:?}"));
+    }
 
     loop {
         let host = usb.poll();

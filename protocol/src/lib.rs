@@ -21,6 +21,7 @@
 mod decoder;
 mod frame;
 mod message;
+mod reset;
 mod size;
 mod upload;
 
@@ -32,6 +33,7 @@ pub use message::{
     LOG_TEXT_MAX, LogLevel, MAX_ACTUATORS, MAX_CALIBRATION_BYTES, PerActuator, REFUSE_DETAIL_MAX,
     RefuseReason, Settings, Wrench,
 };
+pub use reset::ResetCause;
 pub use size::{
     CRC_LEN, MAX_DEVICE_FRAME_LEN, MAX_DEVICE_MESSAGE_LEN, MAX_FRAME_LEN, MAX_HOST_FRAME_LEN,
     MAX_HOST_MESSAGE_LEN,

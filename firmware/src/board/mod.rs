@@ -6,6 +6,7 @@ pub mod alarm;
 pub mod clock;
 pub mod gpio;
 pub mod i2c;
+pub mod reset;
 pub mod tmcl_port;
 pub mod usb;
 pub mod watchdog;

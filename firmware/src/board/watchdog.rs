@@ -3,12 +3,18 @@
 //!
 //! Clocked by the 32.768 kHz LPO, not by the PLLs that clock the core, and
 //! left reconfigurable (CS.UPDATE) so that a loader or a later firmware can
-//! still take it over. imxrt-rt disables it at reset, so every boot starts
-//! without it until [`Watchdog::start`].
+//! still take it over. imxrt-rt disables it at reset (its `__pre_init`,
+//! `src/target.rs`, clears CS.EN), so every boot starts without it until
+//! [`Watchdog::start`]: main starts it first thing with a boot timeout, and
+//! tightens it ([`Watchdog::set_timeout`]) before the loop.
+//!
+//! The reset reaches the chip through the SRC, which can mask it
+//! (SCR.MASK_WDOG3_RST: 0xA passes it on, its reset value by NXP's SDK,
+//! `drivers/src/fsl_src.h`): `start` sets it so and checks.
 
 use core::sync::atomic::{AtomicBool, Ordering};
 
-use teensy4_bsp::ral::{self, ccm::CCM, rtwdog::RTWDOG};
+use teensy4_bsp::ral::{self, ccm::CCM, rtwdog::RTWDOG, src::SRC};
 
 /// Set once the watchdog runs, never cleared: the panic and fault handlers
 /// read it to choose between waiting for the watchdog and resetting the
@@ -35,6 +41,8 @@ pub enum NotStarted {
     Locked,
     /// CS.RCS never rose after the new configuration.
     Rejected,
+    /// The SRC kept WDOG3's reset masked.
+    ResetMasked,
 }
 
 /// The running watchdog; [`feed`](Self::feed) it within the timeout.
@@ -42,17 +50,41 @@ pub struct Watchdog(RTWDOG);
 
 impl Watchdog {
     /// Starts it with a timeout of `TIMEOUT_MS` (1 to 2000 ms).
-    pub fn start<const TIMEOUT_MS: u32>(wdog: RTWDOG, ccm: &mut CCM) -> Result<Self, NotStarted> {
-        let toval = const {
-            let ticks = LPO_HZ * TIMEOUT_MS / 1_000;
-            assert!(
-                ticks > 0 && ticks <= 0xFFFF,
-                "TOVAL is 16 bits of LPO ticks"
-            );
-            ticks
-        };
+    pub fn start<const TIMEOUT_MS: u32>(
+        wdog: RTWDOG,
+        ccm: &mut CCM,
+        src: &mut SRC,
+    ) -> Result<Self, NotStarted> {
+        let toval = const { toval(TIMEOUT_MS) };
         // The wdog3 clock gate (on from reset; the bsp leaves it alone).
         ral::modify_reg!(ral::ccm, ccm, CCGR5, CG2: 0b11);
+        ral::modify_reg!(ral::src, src, SCR, MASK_WDOG3_RST: MASK_WDOG3_RST_10);
+        if !ral::read_reg!(ral::src, src, SCR, MASK_WDOG3_RST == MASK_WDOG3_RST_10) {
+            return Err(NotStarted::ResetMasked);
+        }
+        let mut watchdog = Self(wdog);
+        watchdog.configure(toval)?;
+        RUNNING.store(true, Ordering::Release);
+        Ok(watchdog)
+    }
+
+    /// Changes the timeout to `TIMEOUT_MS` (1 to 2000 ms), counting from
+    /// now. On an error the watchdog may still run with the old timeout:
+    /// keep feeding it.
+    pub fn set_timeout<const TIMEOUT_MS: u32>(&mut self) -> Result<(), NotStarted> {
+        let toval = const { toval(TIMEOUT_MS) };
+        // Restarted first: a count already past the new timeout would reset
+        // the chip the moment it applies.
+        self.feed();
+        self.configure(toval)?;
+        self.feed();
+        Ok(())
+    }
+
+    /// Unlocks and (re)configures: enabled, LPO clock, no window, `toval`
+    /// ticks, reconfigurable.
+    fn configure(&mut self, toval: u32) -> Result<(), NotStarted> {
+        let wdog = &self.0;
         // The writes after the unlock must land within 255 bus cycles.
         critical_section::with(|_| {
             ral::write_reg!(ral::rtwdog, wdog, CNT, UNLOCK);
@@ -63,15 +95,23 @@ impl Watchdog {
             ral::write_reg!(ral::rtwdog, wdog, CS,
                 CMD32EN: CMD32EN_1, CLK: CLK_1, EN: EN_1, UPDATE: UPDATE_1, FLG: FLG_1);
             wait(|| ral::read_reg!(ral::rtwdog, wdog, CS, RCS == RCS_1)).ok_or(NotStarted::Rejected)
-        })?;
-        RUNNING.store(true, Ordering::Release);
-        Ok(Self(wdog))
+        })
     }
 
     /// Restarts the count.
     pub fn feed(&mut self) {
         ral::write_reg!(ral::rtwdog, self.0, CNT, REFRESH);
     }
+}
+
+/// TOVAL for a timeout of `timeout_ms`: LPO ticks, 16 bits.
+const fn toval(timeout_ms: u32) -> u32 {
+    let ticks = LPO_HZ * timeout_ms / 1_000;
+    assert!(
+        ticks > 0 && ticks <= 0xFFFF,
+        "TOVAL is 16 bits of LPO ticks"
+    );
+    ticks
 }
 
 /// `Some` once `done` holds, within [`HANDSHAKE_READS`] tries.
