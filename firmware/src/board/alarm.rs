@@ -1,13 +1,16 @@
-//! The alarm output: pin 2, driven to [`ACTIVE_HIGH`]'s level while the
-//! alarm is raised, and the on-board LED (pin 13), lit while it is raised.
+//! The alarm output: pin 2, low while the alarm is raised and high while
+//! it is clear ([`ACTIVE_HIGH`] is `false`), and the on-board LED (pin 13),
+//! lit while it is raised.
 //!
-//! Raised from the moment the pins are configured until a cycle proves the
-//! tip safe, and by the panic handler, which then lets the watchdog reset
-//! the board. Between a reset and the pins' configuration (a few ms at
-//! boot) pin 2 is an input: give the line a resistor to the active level on
-//! the receiving side. For an interlock that must also trip when the board
-//! is unpowered, use active low with a pull-down there: a dead board then
-//! reads as raised.
+//! Active low so that every state of the Teensy but a running firmware
+//! that found the tip safe reads as raised: unpowered, in reset or still
+//! booting, pin 2 drives nothing (a reset makes it an input again), and a
+//! pull-down on the receiving side (10 kΩ, to outweigh whatever pull or
+//! keeper the pad has at reset: measure it at bring-up) reads it low. The firmware drives it low from the
+//! moment it is an output ([`super::gpio::output_at`]: imxrt-hal's
+//! `Port::output` alone would drive its data register's reset value), and
+//! high only once a cycle proves the tip safe. The panic and fault handlers
+//! drive it low again before the chip resets.
 
 use firmware::alarm::AlarmOutput;
 use teensy4_bsp::{
@@ -20,21 +23,24 @@ use teensy4_bsp::{
     ral,
 };
 
+use super::gpio::output_at;
+
 /// The alarm pin (GPIO4_IO04).
 pub type AlarmPin = P2;
 /// The on-board LED (GPIO2_IO03).
 pub type LedPin = P13;
 /// The alarm pin's level when raised: `true` high, `false` low.
-pub const ACTIVE_HIGH: bool = true;
+pub const ACTIVE_HIGH: bool = false;
 
-/// The alarm pin and the LED, raised at once.
+/// The alarm pin and the LED, raised at once: the pin drives the raised
+/// level from its first instant as an output.
 pub fn output(
     gpio4: &mut Port,
     pin: AlarmPin,
     gpio2: &mut Port,
     led: LedPin,
 ) -> AlarmOutput<Output, Output> {
-    let pin = gpio4.output(pin).expect("the alarm pin is a GPIO4 pin");
+    let pin = output_at(gpio4, pin, ACTIVE_HIGH);
     AlarmOutput::new(pin, board::led(gpio2, led), ACTIVE_HIGH)
 }
 
