@@ -44,6 +44,7 @@
 
 mod board;
 
+use cortex_m::peripheral::{SCB, scb::Exception};
 use firmware::{
     Device, DeviceConfig,
     mprls::{self, Mprls},
@@ -53,8 +54,6 @@ use firmware::{
 use protocol::LogLevel;
 use teensy4_bsp::{self as bsp, ral};
 use xca9548a::{SlaveAddr, Xca9548a};
-
-use cortex_m::peripheral::{SCB, scb::Exception};
 
 use board::{
     alarm,

@@ -137,9 +137,11 @@ pub struct Bus {
     regs: ral::lpi2c::LPI2C1,
     scl: SclPin,
     sda: SdaPin,
-    /// The pads as GPIO1 outputs: open drain (LPI2C's pad setting, kept),
-    /// so DR high releases a line and DR low pulls it down. They reach the
-    /// pads only while the pads are muxed to GPIO, in [`Bus::recover`].
+    /// The pads as GPIO1 outputs (GPR26 at its reset value, 0, picks GPIO1
+    /// over GPIO6), open drain (LPI2C's pad setting, kept), so DR high
+    /// releases a line and DR low pulls it down; PSR reads the line itself,
+    /// SION (also LPI2C's) keeping the pad's input on. They reach the pads
+    /// only while the pads are muxed to GPIO, in [`Bus::recover`].
     scl_gpio: Output,
     sda_gpio: Output,
     mux_reset: Output,
@@ -199,8 +201,8 @@ impl Bus {
     /// STOP, with the pads driven as open-drain GPIO; a pulse on the mux's
     /// RESET; then the controller reset (MCR.RST) and configured again.
     /// True if both lines read high after, before the controller has them
-    /// back. Takes about 150 µs, or up to a millisecond more per clock a
-    /// slave stretches.
+    /// back. Takes about 25 µs on a free bus and 130 µs with all nine
+    /// clocks, plus whatever a slave stretches them (1 ms each at most).
     pub fn recover(&mut self) -> bool {
         self.lpi2c.set_controller_enable(false);
         // Released (DR high) since `open`: the pads float up when muxed.
@@ -214,8 +216,9 @@ impl Bus {
         let free = self.scl_gpio.is_pad_high() && self.sda_gpio.is_pad_high();
         lpi2c::prepare(&mut self.scl);
         lpi2c::prepare(&mut self.sda);
-        // RST resets every controller register but MCR; whether MEN
-        // survives it or not, the controller is enabled after.
+        // Whatever MCR.RST leaves of the configuration (the HAL's
+        // `reset_controller` keeps MCR's other bits), all of it is
+        // programmed again, and the controller enabled.
         self.lpi2c.reset_controller();
         self.configure();
         self.lpi2c.set_controller_enable(true);
