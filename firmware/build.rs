@@ -62,9 +62,9 @@ mod board {
         )?;
 
         println!("cargo:rerun-if-env-changed={SETTINGS_VAR}");
-        let settings: estimator_core_build::Settings<f32> = match env::var(SETTINGS_VAR) {
+        let settings: calfile::estimator_core::Settings<f32> = match env::var(SETTINGS_VAR) {
             Ok(text) => toml::from_str(&text).map_err(|e| format!("{SETTINGS_VAR}: {e}"))?,
-            Err(_) => estimator_core_build::Settings::default(),
+            Err(_) => calfile::estimator_core::Settings::default(),
         };
         settings
             .validate()
@@ -78,7 +78,7 @@ mod board {
     }
 
     /// `settings` as an expression of its exact bits.
-    fn settings_expression(s: &estimator_core_build::Settings<f32>) -> String {
+    fn settings_expression(s: &calfile::estimator_core::Settings<f32>) -> String {
         let bits = |x: f32| format!("f32::from_bits({:#010x})", x.to_bits());
         let threshold = s
             .contact_threshold_mn

@@ -22,6 +22,7 @@
 //! # likewise transmission_mn_per_kpa (mN/kPa) and stiffness_n_per_mm (N/mm)
 //! ```
 
+pub use estimator_core;
 use estimator_core::{
     Actuator, Calibration, CalibrationError, Estimator, MAX_ACTUATORS,
     calibration::CALIBRATION_VERSION, geometry::GeometryError,

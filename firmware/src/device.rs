@@ -11,10 +11,7 @@
 
 use core::{fmt::Write as _, task::Poll};
 
-use embedded_hal::{
-    digital::OutputPin,
-    i2c::{ErrorKind, I2c},
-};
+use embedded_hal::{digital::OutputPin, i2c::I2c};
 use embedded_io::{Read, ReadReady, Write, WriteReady};
 use estimator_core::{
     AlarmLatch, Calibration, Estimate, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
@@ -32,6 +29,7 @@ use crate::{
     clock::Clock,
     link::Link,
     mprls::{self, Conversion, Mprls},
+    mux::{Diagnose, Diagnosis},
     tmcl::{PositionPoller, SyringeGeometry, Tmcl},
 };
 
@@ -66,6 +64,9 @@ pub struct DeviceConfig<const N: usize> {
     pub zero_on_start: bool,
     /// Why the device started (the board reads it from the chip).
     pub reset_cause: ResetCause,
+    /// Faults of the board found at boot that hold until reset (a
+    /// watchdog that would not start): every cycle carries them.
+    pub latched_faults: Fault,
 }
 
 impl<const N: usize> DeviceConfig<N> {
@@ -86,6 +87,7 @@ impl<const N: usize> DeviceConfig<N> {
             settings: Settings::default(),
             zero_on_start: true,
             reset_cause: ResetCause::PowerOn,
+            latched_faults: Fault::empty(),
         }
     }
 }
@@ -194,12 +196,14 @@ pub fn load_calibration(blob: &[u8], n: usize) -> Result<Estimator<f32>, Calibra
 }
 
 /// The fault a sensor error stands for.
-fn sensor_fault<E: embedded_hal::i2c::Error>(error: &mprls::Error<E>) -> Fault {
+fn sensor_fault<E: Diagnose>(error: &mprls::Error<E>) -> Fault {
     match error {
-        mprls::Error::I2c(e) if matches!(e.kind(), ErrorKind::NoAcknowledge(_)) => {
-            Fault::SENSOR_MISSING
-        }
-        mprls::Error::I2c(_) => Fault::BUS_ERROR,
+        mprls::Error::I2c(e) => match e.diagnosis() {
+            Diagnosis::Missing => Fault::SENSOR_MISSING,
+            Diagnosis::MuxMismatch => Fault::MUX_MISMATCH,
+            Diagnosis::BusStuck => Fault::BUS_STUCK,
+            Diagnosis::Bus => Fault::BUS_ERROR,
+        },
         mprls::Error::NotPowered(_)
         | mprls::Error::MemoryIntegrity(_)
         | mprls::Error::MathSaturation(_) => Fault::SENSOR_ERROR,
@@ -210,6 +214,7 @@ fn sensor_fault<E: embedded_hal::i2c::Error>(error: &mprls::Error<E>) -> Fault {
 impl<S, U, A, L, const N: usize> Device<S, U, A, L, N>
 where
     S: I2c,
+    S::Error: Diagnose,
     U: Read + Write + ReadReady + WriteReady,
     A: OutputPin,
     L: OutputPin,
@@ -306,7 +311,7 @@ where
     /// Ends the cycle: reading, estimate, alarm, frame.
     fn finish_cycle(&mut self, now: u64) -> Cycle {
         self.cycle_start_us = Some(now);
-        let mut faults = Fault::empty();
+        let mut faults = self.config.latched_faults;
         let mut reading = Reading::default();
         for (sensor, p) in self
             .sensors
@@ -527,7 +532,11 @@ where
 
 /// Moves one sensor on: reads a finished conversion and starts the next at
 /// once; a missing sensor is tried again once per cycle.
-fn poll_sensor<S: I2c, C: Clock>(sensor: &mut Sensor<S>, clock: &C, timing: mprls::Timing) {
+fn poll_sensor<S: I2c<Error: Diagnose>, C: Clock>(
+    sensor: &mut Sensor<S>,
+    clock: &C,
+    timing: mprls::Timing,
+) {
     if sensor.result.is_some() {
         // Reported this cycle; its next conversion (if any) belongs to the next.
         return;

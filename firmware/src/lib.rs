@@ -12,6 +12,7 @@
 //! - [`device`]: the device loop: sample → estimate → alarm → frame.
 //! - [`alarm`]: the alarm's pins (the latch is `estimator_core`'s).
 //! - [`link`]: framed messages to and from the host, never blocking.
+//! - [`reset_cause`]: why the chip last reset, from its reset controller's bits.
 //!
 //! Nothing here blocks: every call is one bounded transfer or a poll that
 //! returns `Pending`, and every wait has a deadline on the [`Clock`].
@@ -26,6 +27,7 @@ pub mod link;
 pub mod lpi2c;
 pub mod mprls;
 pub mod mux;
+pub mod reset_cause;
 pub mod tmcl;
 
 pub use clock::Clock;

@@ -17,40 +17,57 @@
 //! long), work at fixed rates rather than as the sensors finish, or
 //! several interrupt-driven parts that share state and need priorities.
 //!
-//! # The watchdog
+//! # The watchdog and the reset cause
 //!
-//! Fed once per completed cycle, not per pass: a loop that still spins but
-//! no longer completes cycles has stopped the alarm's work as surely as a
-//! hung one. The device ends a cycle at the latest `max_cycle_us` (12 ms)
-//! after the last, whatever the sensors do, so [`WATCHDOG_TIMEOUT_MS`]
-//! leaves a margin of eight.
+//! Started right after the alarm pin, with [`BOOT_WATCHDOG_TIMEOUT_MS`],
+//! so that a hang in the bus recovery, the sensor scan, the calibration's
+//! decode or USB set-up resets the chip; tightened to
+//! [`WATCHDOG_TIMEOUT_MS`] before the loop. Fed once per completed cycle,
+//! not per pass: a loop that still spins but no longer completes cycles has
+//! stopped the alarm's work as surely as a hung one. The device ends a
+//! cycle at the latest `max_cycle_us` (12 ms) after the last, whatever the
+//! sensors do, so the timeout leaves a margin of eight.
 //!
-//! # Panics
+//! Why the chip last reset (SRC_SRSR, read and cleared at boot) is logged
+//! at boot, a warning when it follows a failure.
 //!
-//! The handler raises the alarm (pin to its active level, LED on) and waits
-//! for the watchdog, which resets the board; the device then boots with the
-//! alarm raised. Wiring and level: [`board::alarm`].
+//! # Panics and CPU faults
+//!
+//! The panic handler, HardFault, MemManage, BusFault, UsageFault and the
+//! default handler all end in `fail`: the alarm raised register by register
+//! (pin to its active level, LED on), then a chip reset, by the watchdog if
+//! it runs, else at once; the device then boots with the alarm raised.
+//! Wiring and level: [`board::alarm`].
 #![no_std]
 #![no_main]
 #![deny(clippy::undocumented_unsafe_blocks)]
 
 mod board;
 
+use cortex_m::peripheral::{SCB, scb::Exception};
 use firmware::{
     Device, DeviceConfig,
     mprls::{self, Mprls},
+    mux::{self, Tca9548a},
+    reset_cause,
     tmcl::SyringeGeometry,
 };
-use protocol::LogLevel;
+use protocol::{LogLevel, status::Fault};
 use teensy4_bsp::{self as bsp, ral};
-use xca9548a::{SlaveAddr, Xca9548a};
 
-use board::{alarm, clock::Micros, tmcl_port::TmclPort, usb::Usb, watchdog::Watchdog};
+use board::{
+    alarm,
+    clock::Micros,
+    i2c::Bus,
+    tmcl_port::TmclPort,
+    usb::Usb,
+    watchdog::{self, Watchdog},
+};
 
 /// Actuators on the rig: sensors, pumps and calibration entries alike.
 const ACTUATORS: usize = 6;
-/// Mux channel of each actuator's sensor, in the order of the mux's
-/// `split()` parts used below (actuator i on channel i).
+/// Mux channel of each actuator's sensor (actuator i on channel i - 1, the
+/// order of the mux's `channels()`).
 const SENSOR_CHANNELS: [u8; ACTUATORS] = [0, 1, 2, 3, 4, 5];
 
 /// The pumps: a 1 mL syringe (bore 4.61 mm, about 60 mm of stroke per mL)
@@ -66,6 +83,9 @@ const MICROSTEPS: u16 = 256;
 
 /// No completed cycle for this long resets the board.
 const WATCHDOG_TIMEOUT_MS: u32 = 100;
+/// Until the loop starts: boot (bus recovery, sensor scan, calibration
+/// decode, USB set-up) takes milliseconds, and none of it may hang.
+const BOOT_WATCHDOG_TIMEOUT_MS: u32 = 1_000;
 
 /// The compiled-in default calibration (postcard `Calibration<f32>`, made
 /// by build.rs); an upload from the host replaces it until reset.
@@ -84,6 +104,7 @@ const _: () = assert!(
 fn main() -> ! {
     let bsp::board::Resources {
         pins,
+        mut gpio1,
         mut gpio2,
         mut gpio4,
         gpt1,
@@ -93,24 +114,40 @@ fn main() -> ! {
         mut ccm,
         ..
     } = bsp::board::t40(bsp::board::instances());
-    // SAFETY: `t40` took every peripheral instance and dropped RTWDOG's
-    // unused (Resources has no watchdog); this is the program's only handle.
-    let rtwdog = unsafe { ral::rtwdog::RTWDOG::instance() };
+    // SAFETY: `t40` took every peripheral instance and dropped RTWDOG's and
+    // SRC's unused (Resources has neither); these are the program's only
+    // handles.
+    let (rtwdog, mut src) = unsafe { (ral::rtwdog::RTWDOG::instance(), ral::src::SRC::instance()) };
+
+    // MemManage, BusFault and UsageFault run their own handlers rather than
+    // escalate to HardFault, which then still takes a fault inside them.
+    let mut core = cortex_m::Peripherals::take().expect("the core peripherals, taken once here");
+    for fault in [
+        Exception::MemoryManagement,
+        Exception::BusFault,
+        Exception::UsageFault,
+    ] {
+        core.SCB.enable(fault);
+    }
 
     // Raised before anything else can go wrong.
     let output = alarm::output(&mut gpio4, pins.p2, &mut gpio2, pins.p13);
+    // Then the watchdog, before the bus, the calibration and USB, any of
+    // which could hang.
+    let started = Watchdog::start::<BOOT_WATCHDOG_TIMEOUT_MS>(rtwdog, &mut ccm, &mut src);
+    let reset = board::reset::take(&mut src);
+    let reset_cause = reset_cause::decode_srsr(reset.bits);
     let clock = Micros::start(gpt1);
 
-    let mut mux = Xca9548a::new(
-        board::i2c::open(lpi2c1, pins.p19, pins.p18),
-        SlaveAddr::default(),
-    );
-    let found = mprls::find_sensors(&mut mux, &SENSOR_CHANNELS, mprls::DEFAULT_ADDRESS);
-    let parts = mux.split();
-    let sensors = [
-        parts.i2c0, parts.i2c1, parts.i2c2, parts.i2c3, parts.i2c4, parts.i2c5,
-    ]
-    .map(|channel| Mprls::new(channel, mprls::DEFAULT_ADDRESS));
+    let mut bus = Bus::open(lpi2c1, pins.p19, pins.p18, &mut gpio1, pins.p3, &mut gpio4);
+    // A reset in the middle of a transfer leaves a sensor holding SDA, and
+    // the mux on whatever channel it had.
+    let bus_free = bus.recover();
+    let mux = Tca9548a::new(bus, mux::DEFAULT_ADDRESS);
+    let found = mux::find_sensors(&mux, &SENSOR_CHANNELS, mprls::DEFAULT_ADDRESS);
+    let sensors = mux
+        .channels::<ACTUATORS>()
+        .map(|channel| Mprls::new(channel, mprls::DEFAULT_ADDRESS));
 
     let pumps = TmclPort::open(lpuart6, pins.p1, pins.p0);
 
@@ -123,12 +160,60 @@ fn main() -> ! {
         STEPS_PER_REV,
         MICROSTEPS,
     );
+    // Fed even if left at the boot timeout: it still resets a hung loop,
+    // later. Not running at the loop's timeout is a fault of its own.
+    let (mut watchdog, tightened) = match started {
+        Ok(mut watchdog) => {
+            let tightened = watchdog.set_timeout::<WATCHDOG_TIMEOUT_MS>();
+            (Some(watchdog), tightened)
+        }
+        Err(e) => (None, Err(e)),
+    };
+    let watchdog_running = tightened.is_ok();
     let config = DeviceConfig {
         settings: BOOT_SETTINGS,
+        reset_cause,
+        // Without its watchdog a hung loop would leave the alarm as it was.
+        latched_faults: if watchdog_running {
+            Fault::empty()
+        } else {
+            Fault::NO_WATCHDOG
+        },
         ..DeviceConfig::new([syringe; ACTUATORS])
     };
     let mut device = Device::new(sensors, pumps, output, config, DEFAULT_CALIBRATION);
+    if watchdog_running {
+        device.log(
+            LogLevel::Info,
+            format_args!("watchdog running: {WATCHDOG_TIMEOUT_MS} ms"),
+        );
+    } else if let Err(e) = tightened {
+        let text = if watchdog.is_some() {
+            "watchdog left at its boot timeout"
+        } else {
+            "watchdog not started: a hung loop is never reset"
+        };
+        device.log(LogLevel::Error, format_args!("{text}: {e:?}"));
+    }
 
+    let level = if reset_cause.after_failure() {
+        LogLevel::Warn
+    } else {
+        LogLevel::Info
+    };
+    device.log(
+        level,
+        format_args!(
+            "reset cause: {reset_cause:?} (SRC_SRSR {:#05x}, left set {:#05x})",
+            reset.bits, reset.stuck
+        ),
+    );
+    if !bus_free {
+        device.log(
+            LogLevel::Error,
+            format_args!("I2C bus still held low after recovery (SCL pin 19, SDA pin 18)"),
+        );
+    }
     match found {
         Ok(mask) => device.log(
             LogLevel::Info,
@@ -140,14 +225,6 @@ fn main() -> ! {
         Err(e) => device.log(LogLevel::Error, format_args!("sensor scan failed: {e}")),
     }
 
-    let mut watchdog = match Watchdog::start::<WATCHDOG_TIMEOUT_MS>(rtwdog, &mut ccm) {
-        Ok(watchdog) => Some(watchdog),
-        Err(e) => {
-            device.log(LogLevel::Error, format_args!("watchdog not started: {e:?}"));
-            None
-        }
-    };
-
     loop {
         let host = usb.poll();
         if device.poll(&clock, host).is_some()
@@ -158,13 +235,60 @@ fn main() -> ! {
     }
 }
 
-/// Leaves the alarm raised and waits, with interrupts off, for the
-/// watchdog to reset the board.
-#[panic_handler]
-fn panic(_: &core::panic::PanicInfo) -> ! {
+/// Where every failure the program cannot handle ends: raises the alarm
+/// register by register, whoever owns the pins, and resets the chip, through
+/// the watchdog when it runs, else at once (SCB AIRCR.SYSRESETREQ).
+fn fail() -> ! {
     cortex_m::interrupt::disable();
     alarm::raise_from_panic();
-    loop {
-        core::hint::spin_loop();
+    if watchdog::is_running() {
+        loop {
+            core::hint::spin_loop();
+        }
     }
+    SCB::sys_reset()
+}
+
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo) -> ! {
+    fail()
+}
+
+// imxrt-rt's linker script (imxrt-link.x) PROVIDEs HardFault as
+// cortex-m-rt's `HardFault_` and the other exceptions as `DefaultHandler_`,
+// loops that leave the alarm as it was: the handlers below take their
+// symbols instead.
+
+/// Every fault the configurable handlers do not take, and any fault inside
+/// them. Called from the vector table, with no trampoline: the stacked frame
+/// is of no use here.
+#[bsp::rt::exception(trampoline = false)]
+unsafe fn HardFault() -> ! {
+    fail()
+}
+
+/// An access the MPU refused (enabled in SHCSR at boot).
+#[bsp::rt::exception]
+fn MemoryManagement() -> ! {
+    fail()
+}
+
+/// A bus error on a load, store or fetch (enabled in SHCSR at boot).
+#[bsp::rt::exception]
+fn BusFault() -> ! {
+    fail()
+}
+
+/// An undefined instruction, an invalid state, a division by zero if
+/// trapped (enabled in SHCSR at boot).
+#[bsp::rt::exception]
+fn UsageFault() -> ! {
+    fail()
+}
+
+/// Any exception or interrupt without a handler of its own (NMI among
+/// them): none is expected, so one means the program is not what it seems.
+#[bsp::rt::exception]
+unsafe fn DefaultHandler(_irqn: i16) -> ! {
+    fail()
 }

@@ -26,11 +26,23 @@ bitflags! {
         const PUMP_ERROR = 1 << 21;
         /// No valid calibration is loaded.
         const NO_CALIBRATION = 1 << 22;
+        /// The mux's selection read back is not the channel asked for: the
+        /// sensor read would have been another actuator's.
+        const MUX_MISMATCH = 1 << 23;
+        /// A line of the bus is held low: nothing on it answers until a
+        /// recovery frees it.
+        const BUS_STUCK = 1 << 24;
+        /// The pump controller restarted (its positions read from 0): the
+        /// volumes are unknown until the pumps are referenced again.
+        const PUMP_RESET = 1 << 25;
+        /// The watchdog does not run at the loop's timeout: a hung loop
+        /// would leave the alarm as it was.
+        const NO_WATCHDOG = 1 << 26;
     }
 }
 
 /// Each device fault with its name in logs (the `status` column).
-pub const FAULT_NAMES: [(Fault, &str); 7] = [
+pub const FAULT_NAMES: [(Fault, &str); 11] = [
     (Fault::SENSOR_MISSING, "sensor_missing"),
     (Fault::SENSOR_ERROR, "sensor_error"),
     (Fault::SENSOR_TIMEOUT, "sensor_timeout"),
@@ -38,6 +50,10 @@ pub const FAULT_NAMES: [(Fault, &str); 7] = [
     (Fault::PUMP_STALE, "pump_stale"),
     (Fault::PUMP_ERROR, "pump_error"),
     (Fault::NO_CALIBRATION, "no_calibration"),
+    (Fault::MUX_MISMATCH, "mux_mismatch"),
+    (Fault::BUS_STUCK, "bus_stuck"),
+    (Fault::PUMP_RESET, "pump_reset"),
+    (Fault::NO_WATCHDOG, "no_watchdog"),
 ];
 
 /// The whole status word of a frame.

@@ -9,7 +9,9 @@ use std::{
 };
 
 use estimator_core::Settings;
-use protocol::{CalibrationSource, DecoderStats, DeviceMessage, DeviceState, EstimateFrame, LogLevel};
+use protocol::{
+    CalibrationSource, DecoderStats, DeviceMessage, DeviceState, EstimateFrame, LogLevel,
+};
 
 use super::display::printable;
 
@@ -237,7 +239,9 @@ impl MonitorState {
             .is_some_and(|t| now.saturating_duration_since(t) < STALE_AFTER);
         let connected = matches!(self.connection, None | Some(Connection::Connected(_)));
         let verified = self.unverified().is_none();
-        self.latest.as_ref().filter(|_| fresh && connected && verified)
+        self.latest
+            .as_ref()
+            .filter(|_| fresh && connected && verified)
     }
 
     /// Why the device's estimates cannot be trusted whatever they say: it
@@ -275,7 +279,10 @@ impl MonitorState {
                 format!("calibration {:08x} (compiled in)", s.calibration_id)
             }
             CalibrationSource::Uploaded => {
-                format!("calibration {:08x} (uploaded, lost on reset)", s.calibration_id)
+                format!(
+                    "calibration {:08x} (uploaded, lost on reset)",
+                    s.calibration_id
+                )
             }
         }
     }

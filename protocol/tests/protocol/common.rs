@@ -99,10 +99,13 @@ pub fn device_messages() -> std::vec::Vec<DeviceMessage> {
     ];
     let causes = [
         ResetCause::PowerOn,
+        ResetCause::Pin,
         ResetCause::Watchdog,
-        ResetCause::Software,
-        ResetCause::External,
-        ResetCause::Temperature,
+        ResetCause::OtherWatchdog,
+        ResetCause::LockupOrSoftware,
+        ResetCause::Security,
+        ResetCause::Jtag,
+        ResetCause::TempSense,
         ResetCause::Unknown,
     ];
     for (i, reset_cause) in causes.into_iter().enumerate() {

@@ -94,11 +94,11 @@ fn discriminants_are_as_documented() {
         .map(|m| first_byte(postcard_bytes(m)))
         .collect();
     // device_messages(): Hello, Estimate, Fault, CalibrationAck, SettingsAck, Pong,
-    // SettingsRefused, 6 × State, 5 × Log, 6 × CalibrationRefused.
+    // SettingsRefused, 9 × State, 5 × Log, 6 × CalibrationRefused.
     assert_eq!(
         device,
         [
-            0, 1, 2, 4, 6, 7, 8, 9, 9, 9, 9, 9, 9, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5
+            0, 1, 2, 4, 6, 7, 8, 9, 9, 9, 9, 9, 9, 9, 9, 9, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5
         ]
     );
     let host: std::vec::Vec<u8> = host_messages()
@@ -143,10 +143,10 @@ fn state_layout() {
         calibration_source: protocol::CalibrationSource::Uploaded,
         reset_cause: protocol::ResetCause::Watchdog,
     });
-    // Settings (None, 12.5, 1.45, 0.05), id 300, Uploaded = 2, Watchdog = 1.
+    // Settings (None, 12.5, 1.45, 0.05), id 300, Uploaded = 2, Watchdog = 2.
     assert_eq!(
         postcard_bytes(&state),
-        "09 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d ac 02 02 01"
+        "09 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d ac 02 02 02"
     );
 }
 
