@@ -1,0 +1,173 @@
+//! A fake serial port, optionally with a module answering on it.
+
+use std::cell::RefCell;
+use std::collections::VecDeque;
+use std::rc::Rc;
+
+use embedded_io::{ErrorKind, ErrorType, Read, ReadReady, Write, WriteReady};
+use firmware::tmcl::{FRAME_LEN, Reply, ReplyStatus, Request, Tmcl, axis, command};
+
+/// What the fake port holds; shared so the test can feed it while the
+/// client owns the port.
+#[derive(Default)]
+pub struct Line {
+    written: Vec<u8>,
+    /// Bytes the transmitter takes before it is full.
+    pub tx_space: usize,
+    rx: VecDeque<u8>,
+    /// Most bytes one `read` hands out.
+    pub rx_chunk: usize,
+    pub fail_next_read_ready: Option<ErrorKind>,
+    /// A simulated module answering each complete request, if any.
+    module: Option<FakeModule>,
+}
+
+pub struct FakeModule {
+    /// GAP 1 answers, by motor.
+    positions: [i32; 6],
+    /// Motors whose requests go unanswered.
+    dead: Vec<u8>,
+    /// Bytes of `written` already answered.
+    seen: usize,
+}
+
+impl Line {
+    fn answer(&mut self) {
+        let Some(module) = self.module.as_mut() else {
+            return;
+        };
+        while let Some(frame) = self.written.get(module.seen..module.seen + FRAME_LEN) {
+            let frame: [u8; FRAME_LEN] = frame.try_into().expect("frame");
+            module.seen += FRAME_LEN;
+            let request = Request::from_bytes(&frame).expect("valid request");
+            if module.dead.contains(&request.motor) {
+                continue;
+            }
+            let value = match request.command {
+                command::GAP => module.positions[usize::from(request.motor)],
+                _ => request.value,
+            };
+            let reply = Reply {
+                reply_address: 2,
+                module_address: request.address,
+                status: ReplyStatus::Ok,
+                command: request.command,
+                value,
+            };
+            self.rx.extend(reply.to_bytes());
+        }
+    }
+}
+
+/// A serial port that hands out only what it has: `read` and `write` panic
+/// where a real port would block, so a passing test shows the client never
+/// asked for more than the port was ready to give or take.
+#[derive(Clone)]
+pub struct FakeSerial(pub Rc<RefCell<Line>>);
+
+impl FakeSerial {
+    pub fn new() -> Self {
+        Self(Rc::new(RefCell::new(Line {
+            tx_space: usize::MAX,
+            rx_chunk: usize::MAX,
+            ..Line::default()
+        })))
+    }
+
+    pub fn with_module(positions: [i32; 6], dead: &[u8]) -> Self {
+        let serial = Self::new();
+        serial.line().module = Some(FakeModule {
+            positions,
+            dead: dead.to_vec(),
+            seen: 0,
+        });
+        serial
+    }
+
+    pub fn line(&self) -> std::cell::RefMut<'_, Line> {
+        self.0.borrow_mut()
+    }
+
+    pub fn push(&self, bytes: &[u8]) {
+        self.line().rx.extend(bytes);
+    }
+
+    pub fn written(&self) -> Vec<u8> {
+        self.line().written.clone()
+    }
+
+    pub fn requests(&self) -> Vec<Request> {
+        self.written()
+            .chunks(FRAME_LEN)
+            .map(|c| Request::from_bytes(c.try_into().expect("whole frame")).expect("valid"))
+            .collect()
+    }
+}
+
+impl ErrorType for FakeSerial {
+    type Error = ErrorKind;
+}
+
+impl ReadReady for FakeSerial {
+    fn read_ready(&mut self) -> Result<bool, ErrorKind> {
+        let mut line = self.line();
+        if let Some(e) = line.fail_next_read_ready.take() {
+            return Err(e);
+        }
+        Ok(!line.rx.is_empty())
+    }
+}
+
+impl Read for FakeSerial {
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, ErrorKind> {
+        let mut line = self.line();
+        assert!(!line.rx.is_empty(), "read would block");
+        let n = buf.len().min(line.rx.len()).min(line.rx_chunk);
+        for slot in &mut buf[..n] {
+            *slot = line.rx.pop_front().expect("counted");
+        }
+        Ok(n)
+    }
+}
+
+impl WriteReady for FakeSerial {
+    fn write_ready(&mut self) -> Result<bool, ErrorKind> {
+        Ok(self.line().tx_space > 0)
+    }
+}
+
+impl Write for FakeSerial {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, ErrorKind> {
+        let mut line = self.line();
+        assert!(line.tx_space > 0, "write would block");
+        let n = buf.len().min(line.tx_space);
+        line.written.extend_from_slice(&buf[..n]);
+        line.tx_space -= n;
+        line.answer();
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> Result<(), ErrorKind> {
+        Ok(())
+    }
+}
+
+pub const TIMEOUT_US: u64 = 10_000;
+pub const GAP0: Request = Request::gap(1, 0, axis::ACTUAL_POSITION);
+pub const GAP0_BYTES: [u8; FRAME_LEN] = [0x01, 0x06, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x08];
+pub const REPLY_51200: [u8; FRAME_LEN] = [0x02, 0x01, 0x64, 0x06, 0x00, 0x00, 0xC8, 0x00, 0x35];
+
+pub fn reply_51200() -> Reply {
+    Reply {
+        reply_address: 2,
+        module_address: 1,
+        status: ReplyStatus::Ok,
+        command: command::GAP,
+        value: 51200,
+    }
+}
+
+pub fn client() -> (Tmcl<FakeSerial>, FakeSerial) {
+    let serial = FakeSerial::new();
+    (Tmcl::new(serial.clone(), TIMEOUT_US), serial)
+}
