@@ -12,10 +12,11 @@
 //! only touches the rings, inside short critical sections.
 //!
 //! The transceiver is assumed to switch direction by itself (an
-//! auto-direction part, 3.3 V logic) and not to echo the request back to
-//! RX. One that echoes would hand the TMCL client its own request as the
-//! reply: every exchange would fail as a protocol error (`pump_error`, the
-//! alarm raised), not pass silently.
+//! auto-direction part, 3.3 V logic). Whether or not it echoes the request
+//! back to RX, the TMCL client copes: `flush` here returns only once the
+//! transmit-complete flag (STAT.TC) says the request's last stop bit has
+//! left, with whatever came in meanwhile already in the ring, and the
+//! client discards that before it listens for the reply.
 
 use core::cell::RefCell;
 
@@ -40,6 +41,14 @@ const TX_RING: usize = 32;
 /// in (overrun, framing, noise, parity, or the ring full).
 const LINE_FAULT: ErrorKind = ErrorKind::InvalidData;
 
+/// Longest a `flush` waits, µs: a full ring and the two words in the
+/// LPUART (data register and shifter), 10 bits each at [`BAUD`], twice
+/// over. Only a transmitter that has stopped takes this long.
+const FLUSH_LIMIT_US: u32 = 2 * (TX_RING as u32 + 2) * 10 * 1_000_000 / BAUD;
+/// Core clock cycles in one `flush` check's pause: 1 µs at one cycle per
+/// iteration of `cortex_m::asm::delay`, the M7's fastest.
+const FLUSH_PAUSE_CYCLES: u32 = board::ARM_FREQUENCY / 1_000_000;
+
 /// What the interrupt and the loop share.
 struct Line {
     uart: Lpuart,
@@ -54,6 +63,17 @@ struct Line {
 impl Line {
     /// The interrupt's work: take what arrived, send the next byte.
     fn service(&mut self) {
+        self.receive();
+        if self.uart.status().contains(Status::TRANSMIT_EMPTY)
+            && let Some(byte) = self.tx.pop_front()
+        {
+            self.uart.write_byte(byte);
+        }
+        self.arm_transmit();
+    }
+
+    /// Moves what the receiver holds into the ring.
+    fn receive(&mut self) {
         // One word in the data register, one more in the shifter at most.
         for _ in 0..2 {
             match self.uart.try_read() {
@@ -71,12 +91,17 @@ impl Line {
             self.uart.clear_status(Status::OVERRUN);
             self.fault = true;
         }
-        if self.uart.status().contains(Status::TRANSMIT_EMPTY)
-            && let Some(byte) = self.tx.pop_front()
-        {
-            self.uart.write_byte(byte);
-        }
-        self.arm_transmit();
+    }
+
+    /// Whether everything queued has left the line: the ring empty and
+    /// STAT.TC set, which the LPUART clears with each write and sets only
+    /// after the last stop bit (TRANSMIT_EMPTY is set as soon as the last
+    /// word moves into the shifter, a whole byte time too early). What the
+    /// receiver holds is moved into the ring first, so a read after this
+    /// says `true` sees every byte that came in while we sent.
+    fn all_sent(&mut self) -> bool {
+        self.receive();
+        self.tx.is_empty() && self.uart.status().contains(Status::TRANSMIT_COMPLETE)
     }
 
     /// Asks for the transmit interrupt while bytes wait to go out.
@@ -181,9 +206,18 @@ impl Write for TmclPort {
         .unwrap_or(0))
     }
 
-    /// Nothing to wait for: the interrupt sends what is queued, and the
-    /// transceiver turns the line around by itself.
+    /// Waits until the last byte queued has left the line (its stop bit
+    /// sent, STAT.TC), as embedded-io's `flush` means and imxrt-hal's own
+    /// blocking `Lpuart::flush` does, but bounded: `TimedOut` after
+    /// [`FLUSH_LIMIT_US`]. The interrupt keeps sending meanwhile; each
+    /// check is its own short critical section.
     fn flush(&mut self) -> Result<(), ErrorKind> {
-        Ok(())
+        for _ in 0..FLUSH_LIMIT_US {
+            if with_line(Line::all_sent).unwrap_or(true) {
+                return Ok(());
+            }
+            cortex_m::asm::delay(FLUSH_PAUSE_CYCLES);
+        }
+        Err(ErrorKind::TimedOut)
     }
 }

@@ -7,6 +7,10 @@ pub const FRAME_LEN: usize = 9;
 /// The module address a TMCM-6214 ships with.
 pub const DEFAULT_MODULE_ADDRESS: u8 = 1;
 
+/// The reply address a TMCM-6214 ships with: the first byte of its
+/// replies (its "serial host address" setting).
+pub const DEFAULT_HOST_ADDRESS: u8 = 2;
+
 /// TMCL command numbers used by the rig.
 pub mod command {
     /// Motor stop.
@@ -95,6 +99,13 @@ pub enum TmclError {
         /// Sum of the first 8 bytes.
         expected: u8,
         /// The 9th byte.
+        received: u8,
+    },
+    /// The reply is addressed to another host than us.
+    ReplyAddressMismatch {
+        /// Our host address.
+        expected: u8,
+        /// The reply's first byte.
         received: u8,
     },
     /// The reply names another module than the one asked.
@@ -248,8 +259,8 @@ impl ReplyStatus {
 /// One successful reply frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Reply {
-    /// The host address the module replies to (a module setting, 2 by
-    /// default); not checked, the checksum catches misframing.
+    /// The host address the module replies to (a module setting,
+    /// [`DEFAULT_HOST_ADDRESS`] unless changed).
     pub reply_address: u8,
     /// The replying module.
     pub module_address: u8,
@@ -285,12 +296,24 @@ impl Reply {
         })
     }
 
-    /// Decodes the reply to `request`: checksum, then that it comes from
-    /// the module asked and echoes the command sent (a stale reply to an
-    /// earlier request must not pass as this one's), then status.
-    pub fn parse_for(request: &Request, bytes: &[u8; FRAME_LEN]) -> Result<Self, TmclError> {
-        let [_, module_address, _, command, _, _, _, _, _] = *bytes;
+    /// Decodes the reply to `request` for host `host_address`: checksum,
+    /// then that it is addressed to us, comes from the module asked and
+    /// answers the command sent (another module's traffic on a shared bus,
+    /// or a stale reply to an earlier request, must not pass as this one's),
+    /// then status.
+    pub fn parse_for(
+        request: &Request,
+        host_address: u8,
+        bytes: &[u8; FRAME_LEN],
+    ) -> Result<Self, TmclError> {
+        let [reply_address, module_address, _, command, _, _, _, _, _] = *bytes;
         verify_checksum(bytes)?;
+        if reply_address != host_address {
+            return Err(TmclError::ReplyAddressMismatch {
+                expected: host_address,
+                received: reply_address,
+            });
+        }
         if module_address != request.address {
             return Err(TmclError::AddressMismatch {
                 expected: request.address,

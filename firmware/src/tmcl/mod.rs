@@ -18,8 +18,8 @@ mod syringe;
 mod transport;
 
 pub use codec::{
-    DEFAULT_MODULE_ADDRESS, FRAME_LEN, Reply, ReplyStatus, Request, TmclError, axis, checksum,
-    command, mvp, status,
+    DEFAULT_HOST_ADDRESS, DEFAULT_MODULE_ADDRESS, FRAME_LEN, Reply, ReplyStatus, Request,
+    TmclError, axis, checksum, command, mvp, status,
 };
 pub use poller::{Position, PositionPoller, PumpError};
 pub use syringe::SyringeGeometry;

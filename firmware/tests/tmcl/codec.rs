@@ -1,8 +1,8 @@
 //! Frames against the manual and pytrinamic's fixtures.
 
 use firmware::tmcl::{
-    self, DEFAULT_MODULE_ADDRESS, FRAME_LEN, Reply, ReplyStatus, Request, TmclError, axis, command,
-    mvp,
+    self, DEFAULT_HOST_ADDRESS, DEFAULT_MODULE_ADDRESS, FRAME_LEN, Reply, ReplyStatus, Request,
+    TmclError, axis, command, mvp,
 };
 
 /// Frames made by `fixtures/make_tmcl_fixtures.py` with pytrinamic.
@@ -78,7 +78,7 @@ fn manual_test_vector() {
     assert_eq!(request.to_bytes(), on_wire);
     assert_eq!(Request::from_bytes(&on_wire), Ok(request));
     let reply_bytes = [0x02, 0x01, 0x64, 0x13, 0xFF, 0xFF, 0xEC, 0x78, 0xDC];
-    let reply = Reply::parse_for(&request, &reply_bytes).unwrap();
+    let reply = Reply::parse_for(&request, DEFAULT_HOST_ADDRESS, &reply_bytes).unwrap();
     assert_eq!(
         reply,
         Reply {
@@ -261,7 +261,7 @@ fn reply_must_echo_the_command_and_module() {
     // An MVP reply (from fixtures) offered as the GAP's.
     let mvp_reply = [0x02, 0x01, 0x64, 0x04, 0x00, 0x00, 0xC8, 0x00, 0x33];
     assert_eq!(
-        Reply::parse_for(&gap, &mvp_reply),
+        Reply::parse_for(&gap, DEFAULT_HOST_ADDRESS, &mvp_reply),
         Err(TmclError::CommandMismatch {
             expected: 6,
             received: 4
@@ -271,7 +271,7 @@ fn reply_must_echo_the_command_and_module() {
     let gap3 = Request::gap(3, 0, axis::ACTUAL_POSITION);
     let gap_reply = [0x02, 0x01, 0x64, 0x06, 0x00, 0x00, 0x00, 0x00, 0x6D];
     assert_eq!(
-        Reply::parse_for(&gap3, &gap_reply),
+        Reply::parse_for(&gap3, DEFAULT_HOST_ADDRESS, &gap_reply),
         Err(TmclError::AddressMismatch {
             expected: 3,
             received: 1
@@ -280,7 +280,7 @@ fn reply_must_echo_the_command_and_module() {
     // An error status on someone else's command is a mismatch first.
     let mvp_error = [0x02, 0x01, 0x04, 0x04, 0x00, 0x00, 0x00, 0x00, 0x0B];
     assert_eq!(
-        Reply::parse_for(&gap, &mvp_error),
+        Reply::parse_for(&gap, DEFAULT_HOST_ADDRESS, &mvp_error),
         Err(TmclError::CommandMismatch {
             expected: 6,
             received: 4
@@ -289,7 +289,7 @@ fn reply_must_echo_the_command_and_module() {
     // A corrupt frame is a checksum error before anything else.
     let corrupt = [0x02, 0x05, 0x64, 0x04, 0x00, 0x00, 0x00, 0x00, 0x00];
     assert!(matches!(
-        Reply::parse_for(&gap, &corrupt),
+        Reply::parse_for(&gap, DEFAULT_HOST_ADDRESS, &corrupt),
         Err(TmclError::BadChecksum { .. })
     ));
 }

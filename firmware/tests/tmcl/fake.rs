@@ -12,9 +12,19 @@ use firmware::tmcl::{FRAME_LEN, Reply, ReplyStatus, Request, Tmcl, axis, command
 #[derive(Default)]
 pub struct Line {
     written: Vec<u8>,
+    /// Bytes of `written` that have left the line (flushed).
+    flushed: usize,
+    /// Calls to `flush`.
+    pub flushes: usize,
     /// Bytes the transmitter takes before it is full.
     pub tx_space: usize,
     rx: VecDeque<u8>,
+    /// Bytes on their way in: they arrive the moment after the client
+    /// next finds nothing to read, as a reply comes a turnaround after the
+    /// request.
+    arriving: VecDeque<u8>,
+    /// The transceiver echoes what goes out back into `rx`.
+    pub echo: bool,
     /// Most bytes one `read` hands out.
     pub rx_chunk: usize,
     pub fail_next_read_ready: Option<ErrorKind>,
@@ -36,7 +46,9 @@ impl Line {
         let Some(module) = self.module.as_mut() else {
             return;
         };
-        while let Some(frame) = self.written.get(module.seen..module.seen + FRAME_LEN) {
+        while let Some(frame) =
+            self.written[..self.flushed].get(module.seen..module.seen + FRAME_LEN)
+        {
             let frame: [u8; FRAME_LEN] = frame.try_into().expect("frame");
             module.seen += FRAME_LEN;
             let request = Request::from_bytes(&frame).expect("valid request");
@@ -54,14 +66,16 @@ impl Line {
                 command: request.command,
                 value,
             };
-            self.rx.extend(reply.to_bytes());
+            self.arriving.extend(reply.to_bytes());
         }
     }
 }
 
 /// A serial port that hands out only what it has: `read` and `write` panic
 /// where a real port would block, so a passing test shows the client never
-/// asked for more than the port was ready to give or take.
+/// asked for more than the port was ready to give or take. `read` panics
+/// too while a request is still going out, so a passing test shows the
+/// client read nothing before the request had left (`flush`).
 #[derive(Clone)]
 pub struct FakeSerial(pub Rc<RefCell<Line>>);
 
@@ -114,7 +128,12 @@ impl ReadReady for FakeSerial {
         if let Some(e) = line.fail_next_read_ready.take() {
             return Err(e);
         }
-        Ok(!line.rx.is_empty())
+        if line.rx.is_empty() {
+            let arrived = std::mem::take(&mut line.arriving);
+            line.rx.extend(arrived);
+            return Ok(false);
+        }
+        Ok(true)
     }
 }
 
@@ -122,6 +141,11 @@ impl Read for FakeSerial {
     fn read(&mut self, buf: &mut [u8]) -> Result<usize, ErrorKind> {
         let mut line = self.line();
         assert!(!line.rx.is_empty(), "read would block");
+        assert_eq!(
+            line.flushed,
+            line.written.len(),
+            "read while the request is going out"
+        );
         let n = buf.len().min(line.rx.len()).min(line.rx_chunk);
         for slot in &mut buf[..n] {
             *slot = line.rx.pop_front().expect("counted");
@@ -143,11 +167,20 @@ impl Write for FakeSerial {
         let n = buf.len().min(line.tx_space);
         line.written.extend_from_slice(&buf[..n]);
         line.tx_space -= n;
-        line.answer();
         Ok(n)
     }
 
+    /// The request has left: echoed at once if the line echoes, answered
+    /// a moment later by the module, if any.
     fn flush(&mut self) -> Result<(), ErrorKind> {
+        let mut line = self.line();
+        line.flushes += 1;
+        if line.echo {
+            let unflushed = line.written[line.flushed..].to_vec();
+            line.rx.extend(unflushed);
+        }
+        line.flushed = line.written.len();
+        line.answer();
         Ok(())
     }
 }

@@ -68,10 +68,12 @@ fn poller_moves_past_a_dead_pump() {
     let mut poller = PositionPoller::new(1, [0, 1, 2]);
     assert_eq!(poller.step(&mut tmcl, 0), Ok(None));
     assert_eq!(poller.step(&mut tmcl, 1_000), Ok(Some(0)));
-    // Pump 1 never answers: pending until the deadline, then its own error.
-    assert_eq!(poller.step(&mut tmcl, 5_000), Ok(None));
+    // Pump 1 never answers: pending until the deadline (from the first
+    // poll after its request left), then its own error.
+    assert_eq!(poller.step(&mut tmcl, 2_000), Ok(None));
+    assert_eq!(poller.step(&mut tmcl, 2_000 + TIMEOUT_US - 1), Ok(None));
     assert_eq!(
-        poller.step(&mut tmcl, 1_000 + TIMEOUT_US),
+        poller.step(&mut tmcl, 2_000 + TIMEOUT_US),
         Err(PumpError {
             pump: 1,
             error: Error::Timeout {
