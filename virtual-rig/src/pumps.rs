@@ -1,14 +1,15 @@
 //! The TMCM-6214 on its serial line: answers TMCL requests with the pumps'
-//! positions, or falls silent, corrupts or refuses when told to.
+//! positions and keeps its user variables, or falls silent, corrupts or
+//! refuses when told to.
 
 use std::{
     cell::{Cell, RefCell},
-    collections::VecDeque,
+    collections::{HashMap, VecDeque},
     convert::Infallible,
     rc::Rc,
 };
 
-use firmware::tmcl::{self, Request, SyringeGeometry, checksum, command, status};
+use firmware::tmcl::{self, Request, SyringeGeometry, bank, checksum, command, status};
 
 use crate::{SimTime, plant::Plant};
 use firmware::Clock;
@@ -37,6 +38,8 @@ pub struct SimTmcm {
     /// When the reply's last byte has arrived on the wire (µs).
     reply_at_us: u64,
     faults: Rc<Cell<PumpFaults>>,
+    /// Global parameter bank 2, in RAM: what SGP set.
+    user_variables: HashMap<u8, i32>,
 }
 
 impl SimTmcm {
@@ -55,7 +58,23 @@ impl SimTmcm {
             reply: VecDeque::new(),
             reply_at_us: 0,
             faults,
+            user_variables: HashMap::new(),
         }
+    }
+
+    /// Motor `motor`'s actual position now: where its syringe holds the
+    /// plant's true volume.
+    fn position(&self, motor: u8) -> Option<i32> {
+        let t_s = self.time.now_us() as f64 * 1e-6;
+        let volume = self
+            .plant
+            .borrow()
+            .truth(t_s)
+            .volumes_ul
+            .get(usize::from(motor))
+            .copied()?;
+        let syringe = self.syringes.get(usize::from(motor))?;
+        Some(syringe.microsteps_for_ul(volume).round() as i32)
     }
 
     fn answer(&mut self, bytes: &[u8; tmcl::FRAME_LEN]) {
@@ -67,22 +86,18 @@ impl SimTmcm {
             Err(_) => (status::WRONG_CHECKSUM, 0, bytes[1]),
             Ok(r) if faults.refuse => (status::INVALID_VALUE, 0, r.command),
             Ok(r) if r.command == command::GAP && r.type_ == tmcl::axis::ACTUAL_POSITION => {
-                let t_s = self.time.now_us() as f64 * 1e-6;
-                let volume = self
-                    .plant
-                    .borrow()
-                    .truth(t_s)
-                    .volumes_ul
-                    .get(usize::from(r.motor))
-                    .copied();
-                match (volume, self.syringes.get(usize::from(r.motor))) {
-                    (Some(v), Some(s)) => (
-                        status::OK,
-                        (v / f64::from(s.ul_per_microstep)).round() as i32,
-                        r.command,
-                    ),
-                    _ => (status::INVALID_VALUE, 0, r.command),
+                match self.position(r.motor) {
+                    Some(microsteps) => (status::OK, microsteps, r.command),
+                    None => (status::INVALID_VALUE, 0, r.command),
                 }
+            }
+            Ok(r) if r.command == command::SGP && r.motor == bank::USER_VARIABLES => {
+                self.user_variables.insert(r.type_, r.value);
+                (status::OK, r.value, r.command)
+            }
+            Ok(r) if r.command == command::GGP && r.motor == bank::USER_VARIABLES => {
+                let value = self.user_variables.get(&r.type_).copied().unwrap_or(0);
+                (status::OK, value, r.command)
             }
             Ok(r) => (status::INVALID_COMMAND, 0, r.command),
         };

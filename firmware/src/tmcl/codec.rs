@@ -21,6 +21,20 @@ pub mod command {
     pub const SAP: u8 = 5;
     /// Get axis parameter.
     pub const GAP: u8 = 6;
+    /// Set global parameter.
+    pub const SGP: u8 = 9;
+    /// Get global parameter.
+    pub const GGP: u8 = 10;
+}
+
+/// Global parameter banks (the `motor` byte of SGP/GGP).
+pub mod bank {
+    /// The module's configuration: serial address, baud rate, telegram
+    /// pause and the like, kept in EEPROM.
+    pub const CONFIGURATION: u8 = 0;
+    /// The user variables of TMCL programs, in RAM; whether a reset
+    /// restores them from EEPROM is configuration bank global parameter 85.
+    pub const USER_VARIABLES: u8 = 2;
 }
 
 /// MVP types.
@@ -170,6 +184,29 @@ impl Request {
             type_: mode,
             motor,
             value: microsteps,
+        }
+    }
+
+    /// SGP: set global parameter `parameter` of `bank` ([`bank`]) to
+    /// `value`.
+    pub const fn sgp(address: u8, bank: u8, parameter: u8, value: i32) -> Self {
+        Self {
+            address,
+            command: command::SGP,
+            type_: parameter,
+            motor: bank,
+            value,
+        }
+    }
+
+    /// GGP: read global parameter `parameter` of `bank` ([`bank`]).
+    pub const fn ggp(address: u8, bank: u8, parameter: u8) -> Self {
+        Self {
+            address,
+            command: command::GGP,
+            type_: parameter,
+            motor: bank,
+            value: 0,
         }
     }
 

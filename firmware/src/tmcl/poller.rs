@@ -1,12 +1,13 @@
 //! The round-robin position poller: each pump's last actual position with
-//! the time it was read.
+//! the time it was read, vouched for by the reset checks ([`ResetDetection`]).
 
 use core::task::Poll;
 
 use embedded_io::{Read, ReadReady, Write, WriteReady};
 
-use super::codec::{Request, axis};
-use super::transport::{Error, Tmcl};
+use super::codec::{Reply, Request, axis, bank};
+use super::reset::{ResetCause, ResetDetection, marker};
+use super::transport::{Error, Tmcl, exchange_time_us};
 
 /// A pump's actual position and when it was read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -18,17 +19,52 @@ pub struct Position {
     pub read_at_us: u64,
 }
 
-/// An exchange for one pump failed.
+/// An exchange of the poller's failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PumpError<E> {
-    /// Index into the poller's motor list.
+    /// Index into the poller's motor list; `N` (one past the last) for the
+    /// reset marker's exchange, which concerns the module, not one pump.
     pub pump: usize,
     /// What went wrong.
     pub error: Error<E>,
 }
 
+/// One exchange of a round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Slot {
+    /// The reset marker's write (SGP) or check (GGP) of this value.
+    Marker(i32),
+    /// GAP 1 of the pump at this index.
+    Pump(usize),
+}
+
+/// Where the reset marker stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Marker {
+    /// Not written since start or the last re-reference.
+    Unwritten,
+    /// Written, and the last check found it.
+    Armed,
+    /// The last check failed (no answer, an error): the module may have
+    /// restarted since.
+    Unverified,
+}
+
 /// Reads the actual position (GAP 1) of N ≤ 8 pumps in turn, one exchange
-/// at a time, keeping the last good value of each with its time.
+/// at a time, keeping the last good value of each with its time, and
+/// detects a restart of the pump controller.
+///
+/// A round is the reset marker's exchange, then one GAP per pump: at 115200
+/// baud, six pumps take [`round_time_us`](Self::round_time_us) = 10 941 µs
+/// of line time, plus the module's turnaround seven times. A reset is
+/// detected within one round: by the marker check at the round's start, or
+/// at once by the speed limit when a pump's position jumps.
+///
+/// A position is published only while the marker stands (written, and the
+/// last check found it) and no reset is latched; otherwise the pumps read
+/// `None` — unknown, which the loop reports as stale. A detected reset stays
+/// latched ([`pump_reset`](Self::pump_reset)) until
+/// [`rereference`](Self::rereference).
 ///
 /// It shares the [`Tmcl`] with the loop's own commands: it begins a request
 /// only when the client is idle and only polls an exchange it began, so a
@@ -40,30 +76,49 @@ pub struct PumpError<E> {
 pub struct PositionPoller<const N: usize> {
     module_address: u8,
     motors: [u8; N],
-    next: usize,
-    in_flight: bool,
+    detection: ResetDetection,
+    /// Whose turn it is.
+    next: Slot,
+    /// The exchange this poller began and has not finished.
+    in_flight: Option<Slot>,
     positions: [Option<Position>; N],
+    marker: Marker,
+    /// References since start: each has its own marker.
+    generation: u16,
+    reset: Option<ResetCause>,
 }
 
 impl<const N: usize> PositionPoller<N> {
-    /// Polls `motors` (motor numbers on the module) in order.
+    /// Polls `motors` (motor numbers on the module) in order, with the
+    /// default [`ResetDetection`]. The first exchange writes the marker:
+    /// the module's state at start is the reference.
     pub const fn new(module_address: u8, motors: [u8; N]) -> Self {
         const { assert!(N >= 1 && N <= 8, "a PositionPoller has 1 to 8 pumps") };
         Self {
             module_address,
             motors,
-            next: 0,
-            in_flight: false,
+            detection: ResetDetection::DEFAULT,
+            next: Slot::Marker(marker(0)),
+            in_flight: None,
             positions: [None; N],
+            marker: Marker::Unwritten,
+            generation: 0,
+            reset: None,
         }
     }
 
-    /// Moves the turn on; returns the pump whose turn it was.
-    fn advance(&mut self) -> usize {
-        let pump = self.next;
-        // `next < N`, so this neither overflows nor divides by zero (N ≥ 1).
-        self.next = (pump + 1) % N;
-        pump
+    /// With `detection` instead of the default.
+    #[must_use]
+    pub const fn with_reset_detection(mut self, detection: ResetDetection) -> Self {
+        self.detection = detection;
+        self
+    }
+
+    /// Line time of one round at `baud`, µs: the marker's exchange and one
+    /// per pump, each [`exchange_time_us`]; the module's turnaround comes on
+    /// top of each.
+    pub const fn round_time_us(baud: u32) -> u32 {
+        exchange_time_us(baud).saturating_mul(N as u32 + 1)
     }
 
     /// The last good position of pump `pump` (index into the motor list).
@@ -76,6 +131,38 @@ impl<const N: usize> PositionPoller<N> {
         &self.positions
     }
 
+    /// Whether the pump controller has restarted since start or the last
+    /// [`rereference`](Self::rereference): its positions no longer say the
+    /// pumps' volumes. Latched.
+    pub const fn pump_reset(&self) -> bool {
+        self.reset.is_some()
+    }
+
+    /// What showed the reset, for the log.
+    pub const fn reset_cause(&self) -> Option<ResetCause> {
+        self.reset
+    }
+
+    /// The operator has re-referenced the pumps: each plunger driven to its
+    /// reference (a reference search, or by hand to its mark with the
+    /// actuator empty) and its actual position set to 0 there (SAP 1), so
+    /// that the mounts' `offset_ul` hold again. Clears the latch and every
+    /// position, and writes a new marker before any position is published.
+    ///
+    /// The device calls this on the host's re-reference command, which the
+    /// operator sends once the pumps are referenced.
+    pub fn rereference(&mut self) {
+        self.generation = self.generation.wrapping_add(1);
+        self.marker = Marker::Unwritten;
+        self.reset = None;
+        self.positions = [None; N];
+    }
+
+    /// The marker of the current reference.
+    const fn marker_value(&self) -> i32 {
+        marker(self.generation)
+    }
+
     /// Finishes this poller's exchange if it is in flight. `Ok(Some(pump))`
     /// when pump `pump` has a new position.
     pub fn poll<S>(
@@ -86,50 +173,45 @@ impl<const N: usize> PositionPoller<N> {
     where
         S: Read + Write + ReadReady + WriteReady,
     {
-        if !self.in_flight {
+        let Some(slot) = self.in_flight else {
             return Ok(None);
-        }
+        };
         let Poll::Ready(result) = tmcl.poll(now_us) else {
             return Ok(None);
         };
-        self.in_flight = false;
-        let pump = self.advance();
-        match result {
-            Ok(reply) => {
-                if let Some(slot) = self.positions.get_mut(pump) {
-                    *slot = Some(Position {
-                        microsteps: reply.value,
-                        read_at_us: now_us,
-                    });
-                }
-                Ok(Some(pump))
-            }
-            Err(error) => Err(PumpError { pump, error }),
-        }
+        self.in_flight = None;
+        self.finish(slot, result, now_us)
     }
 
-    /// Begins the next pump's GAP 1 if the client is idle. `Ok(true)` when
-    /// a request went out (or started to).
+    /// Begins the next exchange of the round if the client is idle.
+    /// `Ok(true)` when a request went out (or started to).
     pub fn start<S>(&mut self, tmcl: &mut Tmcl<S>, now_us: u64) -> Result<bool, PumpError<S::Error>>
     where
         S: Read + Write + ReadReady + WriteReady,
     {
-        if self.in_flight || !tmcl.is_idle() {
+        if self.in_flight.is_some() || !tmcl.is_idle() {
             return Ok(false);
         }
-        let Some(&motor) = self.motors.get(self.next) else {
-            return Ok(false);
+        let slot = self.turn();
+        let variable = self.detection.marker_variable;
+        let request = match slot {
+            Slot::Marker(value) if self.marker == Marker::Unwritten => {
+                Request::sgp(self.module_address, bank::USER_VARIABLES, variable, value)
+            }
+            Slot::Marker(_) => Request::ggp(self.module_address, bank::USER_VARIABLES, variable),
+            Slot::Pump(pump) => {
+                let Some(&motor) = self.motors.get(pump) else {
+                    return Ok(false);
+                };
+                Request::gap(self.module_address, motor, axis::ACTUAL_POSITION)
+            }
         };
-        let request = Request::gap(self.module_address, motor, axis::ACTUAL_POSITION);
         match tmcl.begin(request, now_us) {
             Ok(()) => {
-                self.in_flight = true;
+                self.in_flight = Some(slot);
                 Ok(true)
             }
-            Err(error) => Err(PumpError {
-                pump: self.advance(),
-                error,
-            }),
+            Err(error) => self.finish(slot, Err(error), now_us).map(|_| false),
         }
     }
 
@@ -146,5 +228,103 @@ impl<const N: usize> PositionPoller<N> {
         let updated = self.poll(tmcl, now_us)?;
         self.start(tmcl, now_us)?;
         Ok(updated)
+    }
+
+    /// Whose turn it is now: the marker first while it is to be written,
+    /// never once a reset is latched (it is lost, and nothing is published
+    /// until the re-reference writes a new one).
+    fn turn(&mut self) -> Slot {
+        let value = self.marker_value();
+        match self.next {
+            _ if self.reset.is_none() && self.marker == Marker::Unwritten => {
+                self.next = Slot::Marker(value);
+            }
+            Slot::Marker(_) if self.reset.is_some() => self.next = Slot::Pump(0),
+            Slot::Marker(_) => self.next = Slot::Marker(value),
+            Slot::Pump(_) => {}
+        }
+        self.next
+    }
+
+    /// Ends `slot`'s exchange with `result`, moves the turn on, and says
+    /// which pump has a new position.
+    fn finish<E>(
+        &mut self,
+        slot: Slot,
+        result: Result<Reply, Error<E>>,
+        now_us: u64,
+    ) -> Result<Option<usize>, PumpError<E>> {
+        self.next = match slot {
+            Slot::Pump(pump) if pump + 1 < N => Slot::Pump(pump + 1),
+            Slot::Pump(_) => Slot::Marker(self.marker_value()),
+            Slot::Marker(_) => Slot::Pump(0),
+        };
+        match (slot, result) {
+            // Begun before a re-reference: about a marker no longer ours.
+            (Slot::Marker(value), _) if value != self.marker_value() => Ok(None),
+            (Slot::Marker(_), Ok(reply)) => {
+                self.marker_answered(reply.value);
+                Ok(None)
+            }
+            (Slot::Marker(_), Err(error)) => {
+                if self.marker != Marker::Unwritten {
+                    self.marker = Marker::Unverified;
+                    self.positions = [None; N];
+                }
+                Err(PumpError { pump: N, error })
+            }
+            (Slot::Pump(pump), Ok(reply)) => Ok(self.publish(pump, reply.value, now_us)),
+            (Slot::Pump(pump), Err(error)) => Err(PumpError { pump, error }),
+        }
+    }
+
+    /// The module accepted the marker (SGP) or sent the variable back (GGP:
+    /// `value`).
+    fn marker_answered(&mut self, value: i32) {
+        let expected = self.marker_value();
+        match self.marker {
+            Marker::Unwritten => self.marker = Marker::Armed,
+            Marker::Armed | Marker::Unverified if value == expected => {
+                self.marker = Marker::Armed;
+            }
+            Marker::Armed | Marker::Unverified => self.latch(ResetCause::MarkerLost {
+                expected,
+                read: value,
+            }),
+        }
+    }
+
+    /// Takes `microsteps` read now as pump `pump`'s position if the marker
+    /// vouches for the module and the pump could have got there.
+    fn publish(&mut self, pump: usize, microsteps: i32, now_us: u64) -> Option<usize> {
+        if self.reset.is_some() || self.marker != Marker::Armed {
+            return None;
+        }
+        let last = self.positions.get(pump).copied().flatten();
+        if let Some(last) = last {
+            let elapsed_us = now_us.saturating_sub(last.read_at_us);
+            let travel = i64::from(microsteps).abs_diff(i64::from(last.microsteps));
+            if travel > self.detection.max_travel_microsteps(elapsed_us) {
+                self.latch(ResetCause::Jump {
+                    pump,
+                    from: last.microsteps,
+                    to: microsteps,
+                    elapsed_us,
+                });
+                return None;
+            }
+        }
+        let slot = self.positions.get_mut(pump)?;
+        *slot = Some(Position {
+            microsteps,
+            read_at_us: now_us,
+        });
+        Some(pump)
+    }
+
+    /// Latches a reset (the first cause stays) and forgets every position.
+    fn latch(&mut self, cause: ResetCause) {
+        self.reset.get_or_insert(cause);
+        self.positions = [None; N];
     }
 }

@@ -1,11 +1,13 @@
 //! A fake serial port, optionally with a module answering on it.
 
 use std::cell::RefCell;
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
 use std::rc::Rc;
 
 use embedded_io::{ErrorKind, ErrorType, Read, ReadReady, Write, WriteReady};
-use firmware::tmcl::{FRAME_LEN, Reply, ReplyStatus, Request, Tmcl, axis, command};
+use firmware::tmcl::{
+    FRAME_LEN, Reply, ReplyStatus, Request, Tmcl, axis, bank, checksum, command, status,
+};
 
 /// What the fake port holds; shared so the test can feed it while the
 /// client owns the port.
@@ -32,16 +34,63 @@ pub struct Line {
     module: Option<FakeModule>,
 }
 
+/// A TMCM answering GAP 1 from `positions`, SGP/GGP of bank 2 from its
+/// user variables, and anything else with the value it was sent.
+#[derive(Default)]
 pub struct FakeModule {
     /// GAP 1 answers, by motor.
-    positions: [i32; 6],
-    /// Motors whose requests go unanswered.
-    dead: Vec<u8>,
+    pub positions: [i32; 6],
+    /// Bank 2, in RAM: what SGP set since the last reset.
+    pub user_variables: HashMap<u8, i32>,
+    /// Motors whose GAPs go unanswered.
+    pub dead: Vec<u8>,
+    /// Commands that go unanswered.
+    pub silent: Vec<u8>,
+    /// Commands refused with "invalid command".
+    pub refused: Vec<u8>,
     /// Bytes of `written` already answered.
     seen: usize,
 }
 
+impl FakeModule {
+    /// What a restart does: every axis counts from 0 where it stands, and
+    /// RAM is cleared.
+    pub fn reset(&mut self) {
+        self.positions = [0; 6];
+        self.user_variables.clear();
+    }
+
+    fn reply(&mut self, request: &Request) -> Option<Reply> {
+        if self.silent.contains(&request.command)
+            || (request.command == command::GAP && self.dead.contains(&request.motor))
+        {
+            return None;
+        }
+        let value = match (request.command, request.motor) {
+            (command::GAP, motor) => self.positions[usize::from(motor)],
+            (command::SGP, bank::USER_VARIABLES) => {
+                self.user_variables.insert(request.type_, request.value);
+                request.value
+            }
+            (command::GGP, bank::USER_VARIABLES) => self
+                .user_variables
+                .get(&request.type_)
+                .copied()
+                .unwrap_or(0),
+            _ => request.value,
+        };
+        Some(Reply {
+            reply_address: 2,
+            module_address: request.address,
+            status: ReplyStatus::Ok,
+            command: request.command,
+            value,
+        })
+    }
+}
+
 impl Line {
+    /// The module, if any, answers every request that has left.
     fn answer(&mut self) {
         let Some(module) = self.module.as_mut() else {
             return;
@@ -52,21 +101,22 @@ impl Line {
             let frame: [u8; FRAME_LEN] = frame.try_into().expect("frame");
             module.seen += FRAME_LEN;
             let request = Request::from_bytes(&frame).expect("valid request");
-            if module.dead.contains(&request.motor) {
-                continue;
+            if module.refused.contains(&request.command) {
+                let head = [
+                    2,
+                    request.address,
+                    status::INVALID_COMMAND,
+                    request.command,
+                    0,
+                    0,
+                    0,
+                    0,
+                ];
+                self.arriving.extend(head);
+                self.arriving.push_back(checksum(&head));
+            } else if let Some(reply) = module.reply(&request) {
+                self.arriving.extend(reply.to_bytes());
             }
-            let value = match request.command {
-                command::GAP => module.positions[usize::from(request.motor)],
-                _ => request.value,
-            };
-            let reply = Reply {
-                reply_address: 2,
-                module_address: request.address,
-                status: ReplyStatus::Ok,
-                command: request.command,
-                value,
-            };
-            self.arriving.extend(reply.to_bytes());
         }
     }
 }
@@ -93,13 +143,18 @@ impl FakeSerial {
         serial.line().module = Some(FakeModule {
             positions,
             dead: dead.to_vec(),
-            seen: 0,
+            ..FakeModule::default()
         });
         serial
     }
 
     pub fn line(&self) -> std::cell::RefMut<'_, Line> {
         self.0.borrow_mut()
+    }
+
+    /// The module on the line (`with_module` made one).
+    pub fn module(&self) -> std::cell::RefMut<'_, FakeModule> {
+        std::cell::RefMut::map(self.line(), |l| l.module.as_mut().expect("a module"))
     }
 
     pub fn push(&self, bytes: &[u8]) {

@@ -1,0 +1,96 @@
+//! How the poller tells that the pump controller has restarted.
+//!
+//! After a reset a TMCM-6214 counts every axis from 0 again and has lost
+//! whatever was set since power-up; it answers as before, so nothing on the
+//! line says so. Two checks do:
+//!
+//! - A marker. At start, and again after the operator re-references the
+//!   pumps, the poller writes a value of its own into a user variable
+//!   (global parameter bank 2, SGP 9) and reads it back (GGP 10) once per
+//!   round. User variables live in the module's RAM: SGP changes only the
+//!   RAM copy (STGP, which the poller never sends, would store it), and at
+//!   start-up the module fills them from its EEPROM or with zeros (its
+//!   configuration global parameter 85). A reset therefore leaves 0 or a
+//!   stored value there, never the marker, which is nonzero and tagged
+//!   (`"OT"` in its top half) so that no stored value is likely to match.
+//!   An axis parameter would do less well: TMCL modules restore axis
+//!   parameters from EEPROM at power-up, so what one reads after a reset
+//!   depends on what was last stored, and the rig's motion relies on them.
+//! - A speed limit. A pump's position may not change faster than the
+//!   module can drive it: a jump to 0 from far away is a reset, caught on
+//!   the first position read after it, before that position is used.
+
+/// The marker's fixed top half: `"OT"`, so that a value a reset leaves
+/// (0, or a stored user variable) is unlikely to pass for it.
+const MARKER_TAG: i32 = 0x4F54_0000;
+
+/// The marker for the `generation`th reference since start: nonzero, and
+/// new each time the pumps are re-referenced.
+pub(super) const fn marker(generation: u16) -> i32 {
+    MARKER_TAG | generation as i32
+}
+
+/// How the poller checks for a reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ResetDetection {
+    /// The user variable (bank 2) that holds the marker. 55 by default:
+    /// high in the range TMCL modules keep in EEPROM (0..55), so it exists,
+    /// while standalone TMCL programs number their variables from 0. Change
+    /// it if the module runs a program that uses it.
+    pub marker_variable: u8,
+    /// The fastest any pump can move, microsteps/s: the module's maximum
+    /// positioning velocity (axis parameter 4) as the rig sets it. The
+    /// default is the TMCM-6214's ceiling for it, 7 999 774 pps.
+    pub max_velocity_microsteps_per_s: u32,
+    /// Added to the time between two reads of a pump, µs: the module
+    /// samples the position somewhere within its exchange, not at the
+    /// moment the reply is read. Twice the default exchange timeout.
+    pub slack_us: u32,
+}
+
+impl ResetDetection {
+    /// See each field.
+    pub const DEFAULT: Self = Self {
+        marker_variable: 55,
+        max_velocity_microsteps_per_s: 7_999_774,
+        slack_us: 10_000,
+    };
+
+    /// The most microsteps a pump can travel between two reads
+    /// `elapsed_us` apart, rounded up.
+    pub const fn max_travel_microsteps(&self, elapsed_us: u64) -> u64 {
+        let us = elapsed_us.saturating_add(self.slack_us as u64);
+        (self.max_velocity_microsteps_per_s as u64)
+            .saturating_mul(us)
+            .div_ceil(1_000_000)
+    }
+}
+
+impl Default for ResetDetection {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// Why the poller decided the pump controller has restarted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResetCause {
+    /// The marker variable no longer holds the marker.
+    MarkerLost {
+        /// The marker written.
+        expected: i32,
+        /// What the variable held.
+        read: i32,
+    },
+    /// A pump's position changed faster than the pump can move.
+    Jump {
+        /// Index into the poller's motor list.
+        pump: usize,
+        /// The last position accepted, microsteps.
+        from: i32,
+        /// The position read, microsteps.
+        to: i32,
+        /// Time between the two reads, µs.
+        elapsed_us: u64,
+    },
+}
