@@ -26,6 +26,12 @@ pub struct PumpFaults {
     pub corrupt: bool,
     /// Replies refuse with "invalid value".
     pub refuse: bool,
+    /// The controller restarts as this turns on: from then on each axis
+    /// counts from where its pump stood (the fluid stays where it is; the
+    /// position reads 0 there), and what was set since power-up, the user
+    /// variables with it, is gone. Turning it off changes nothing; on
+    /// again is another restart.
+    pub reset: bool,
 }
 
 /// The simulated controller, as the firmware's serial port sees it.
@@ -38,8 +44,12 @@ pub struct SimTmcm {
     /// When the reply's last byte has arrived on the wire (µs).
     reply_at_us: u64,
     faults: Rc<Cell<PumpFaults>>,
-    /// Global parameter bank 2, in RAM: what SGP set.
+    /// Global parameter bank 2, in RAM: what SGP set since the last restart.
     user_variables: HashMap<u8, i32>,
+    /// `faults.reset` when last looked at: a restart is its rising edge.
+    restarted: bool,
+    /// Each motor's true position at the last restart, where it reads 0.
+    zero_microsteps: Vec<i32>,
 }
 
 impl SimTmcm {
@@ -59,12 +69,41 @@ impl SimTmcm {
             reply_at_us: 0,
             faults,
             user_variables: HashMap::new(),
+            restarted: false,
+            zero_microsteps: Vec::new(),
         }
     }
 
-    /// Motor `motor`'s actual position now: where its syringe holds the
-    /// plant's true volume.
+    /// Restarts if the `reset` fault has turned on since last looked at.
+    fn restart_if_reset(&mut self, faults: PumpFaults) {
+        if faults.reset && !self.restarted {
+            self.zero_microsteps = (0..self.syringes.len())
+                .map(|m| {
+                    u8::try_from(m)
+                        .ok()
+                        .and_then(|m| self.true_position(m))
+                        .unwrap_or(0)
+                })
+                .collect();
+            self.user_variables.clear();
+        }
+        self.restarted = faults.reset;
+    }
+
+    /// Motor `motor`'s actual position now, as the controller counts it
+    /// since its last restart.
     fn position(&self, motor: u8) -> Option<i32> {
+        let zero = self
+            .zero_microsteps
+            .get(usize::from(motor))
+            .copied()
+            .unwrap_or(0);
+        Some(self.true_position(motor)?.saturating_sub(zero))
+    }
+
+    /// Where motor `motor`'s syringe holds the plant's true volume now,
+    /// microsteps from the syringe's reference.
+    fn true_position(&self, motor: u8) -> Option<i32> {
         let t_s = self.time.now_us() as f64 * 1e-6;
         let volume = self
             .plant
@@ -79,6 +118,7 @@ impl SimTmcm {
 
     fn answer(&mut self, bytes: &[u8; tmcl::FRAME_LEN]) {
         let faults = self.faults.get();
+        self.restart_if_reset(faults);
         if faults.silent {
             return;
         }
