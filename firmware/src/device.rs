@@ -137,6 +137,8 @@ pub struct Device<S, U, A, L, const N: usize> {
     tmcl: Tmcl<U>,
     poller: PositionPoller<N>,
     pump_failed: [bool; N],
+    /// The last check of the pump controller's reset marker failed.
+    marker_failed: bool,
     output: AlarmOutput<A, L>,
     latch: AlarmLatch,
     link: Link<TX_QUEUE>,
@@ -238,6 +240,7 @@ where
             tmcl: Tmcl::new(serial, config.pump_timeout_us),
             poller: PositionPoller::new(config.module_address, config.motors),
             pump_failed: [false; N],
+            marker_failed: false,
             output,
             latch: AlarmLatch::default(),
             link: Link::default(),
@@ -283,13 +286,15 @@ where
                 if let Some(f) = self.pump_failed.get_mut(pump) {
                     *f = false;
                 }
+                // A position is published only while the marker stands.
+                self.marker_failed = false;
             }
             Ok(None) => {}
-            Err(e) => {
-                if let Some(f) = self.pump_failed.get_mut(e.pump) {
-                    *f = true;
-                }
-            }
+            Err(e) => match self.pump_failed.get_mut(e.pump) {
+                Some(f) => *f = true,
+                // One past the last pump: the reset marker's own exchange.
+                None => self.marker_failed = true,
+            },
         }
         for sensor in &mut self.sensors {
             poll_sensor(sensor, clock, self.config.sensor_timing);
@@ -311,18 +316,58 @@ where
     /// Ends the cycle: reading, estimate, alarm, frame.
     fn finish_cycle(&mut self, now: u64) -> Cycle {
         self.cycle_start_us = Some(now);
-        let mut faults = self.config.latched_faults;
         let mut reading = Reading::default();
-        for (sensor, p) in self
-            .sensors
-            .iter_mut()
-            .zip(reading.pressures_kpa.iter_mut())
-        {
+        let faults = self.config.latched_faults
+            | self.take_pressures(&mut reading)
+            | self.take_volumes(now, &mut reading);
+        let (estimate, faults) = self.estimate(&reading, faults);
+        let verdict = estimate.alarm || !faults.is_empty();
+        let alarm = self
+            .latch
+            .update(verdict, estimate.tip_mm, &self.config.settings);
+        self.output.set(alarm);
+        self.report_faults(now, faults, status_word(estimate.status, faults));
+        let mut cycle = Cycle {
+            seq: self.seq,
+            t_us: now,
+            reading,
+            estimate,
+            faults,
+            alarm,
+            sent: false,
+        };
+        if self.streaming {
+            let frame = cycle.frame(N, self.link.dropped());
+            cycle.sent = self.link.send(&DeviceMessage::Estimate(frame));
+        }
+        self.seq = self.seq.wrapping_add(1);
+        cycle
+    }
+
+    /// This cycle's pressures into `reading`; the faults of the sensors
+    /// that gave none.
+    fn take_pressures(&mut self, reading: &mut Reading<f32>) -> Fault {
+        let mut faults = Fault::empty();
+        let slots = reading.pressures_kpa.iter_mut();
+        for (sensor, p) in self.sensors.iter_mut().zip(slots) {
             match sensor.result.take() {
                 Some(Ok(kpa)) => *p = kpa,
                 Some(Err(fault)) => faults |= fault,
                 None => faults |= Fault::SENSOR_TIMEOUT,
             }
+        }
+        faults
+    }
+
+    /// The pumps' last positions as volumes into `reading`; the faults of
+    /// those whose position is old, refused or no longer referenced.
+    fn take_volumes(&self, now: u64, reading: &mut Reading<f32>) -> Fault {
+        let mut faults = Fault::empty();
+        if self.poller.pump_reset() {
+            faults |= Fault::PUMP_RESET;
+        }
+        if self.marker_failed {
+            faults |= Fault::PUMP_ERROR;
         }
         let pumps = self.poller.positions().iter().zip(&self.config.syringes);
         let pumps = pumps
@@ -342,51 +387,38 @@ where
                 faults |= Fault::PUMP_ERROR;
             }
         }
-        let estimate = match &mut self.estimator {
-            Some(estimator) => {
-                if self.config.zero_on_start && self.zeroing.push(estimator.calibration(), &reading)
-                {
-                    let ambient = self.zeroing.ambient_kpa(estimator.calibration());
-                    estimator.set_ambient_kpa(&ambient);
-                }
-                estimator.step(&self.config.settings, &reading)
-            }
-            None => {
-                faults |= Fault::NO_CALIBRATION;
-                Estimate::unknown(Status::empty())
-            }
+        faults
+    }
+
+    /// The estimate of `reading` (ambient taken while the rig starts at
+    /// zero volume), and the faults with the calibration's.
+    fn estimate(&mut self, reading: &Reading<f32>, faults: Fault) -> (Estimate<f32>, Fault) {
+        let Some(estimator) = &mut self.estimator else {
+            return (
+                Estimate::unknown(Status::empty()),
+                faults | Fault::NO_CALIBRATION,
+            );
         };
-        let verdict = estimate.alarm || !faults.is_empty();
-        let alarm = self
-            .latch
-            .update(verdict, estimate.tip_mm, &self.config.settings);
-        self.output.set(alarm);
-        let status = status_word(estimate.status, faults);
-        if faults != self.reported {
-            let (raised, cleared) = (faults - self.reported, self.reported - faults);
-            self.link.send(&DeviceMessage::Fault {
-                t_us: now,
-                raised: raised.bits(),
-                cleared: cleared.bits(),
-                status,
-            });
-            self.reported = faults;
+        if self.config.zero_on_start && self.zeroing.push(estimator.calibration(), reading) {
+            let ambient = self.zeroing.ambient_kpa(estimator.calibration());
+            estimator.set_ambient_kpa(&ambient);
         }
-        let mut cycle = Cycle {
-            seq: self.seq,
+        (estimator.step(&self.config.settings, reading), faults)
+    }
+
+    /// Tells the host when the set of faults changes.
+    fn report_faults(&mut self, now: u64, faults: Fault, status: u32) {
+        if faults == self.reported {
+            return;
+        }
+        let (raised, cleared) = (faults - self.reported, self.reported - faults);
+        self.link.send(&DeviceMessage::Fault {
             t_us: now,
-            reading,
-            estimate,
-            faults,
-            alarm,
-            sent: false,
-        };
-        if self.streaming {
-            let frame = cycle.frame(N, self.link.dropped());
-            cycle.sent = self.link.send(&DeviceMessage::Estimate(frame));
-        }
-        self.seq = self.seq.wrapping_add(1);
-        cycle
+            raised: raised.bits(),
+            cleared: cleared.bits(),
+            status,
+        });
+        self.reported = faults;
     }
 
     fn handle(&mut self, message: HostMessage) {
@@ -414,6 +446,14 @@ where
                 }
             }
             HostMessage::CalibrationCommit => self.commit_upload(),
+            HostMessage::RereferencePumps => {
+                self.poller.rereference();
+                self.log(
+                    LogLevel::Info,
+                    format_args!("pumps re-referenced: positions count from here"),
+                );
+                self.link.send(&DeviceMessage::PumpsRereferenced);
+            }
         }
     }
 

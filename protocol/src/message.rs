@@ -84,6 +84,8 @@ pub enum DeviceMessage {
     /// What the device runs with: sent after every [`DeviceMessage::Hello`]
     /// and whenever it changes (settings or calibration accepted).
     State(DeviceState),
+    /// [`HostMessage::RereferencePumps`] was done.
+    PumpsRereferenced,
 }
 
 /// The frozen hello (see [`DeviceMessage::Hello`]).
@@ -155,6 +157,10 @@ pub enum HostMessage {
     },
     /// All chunks sent: check and apply the blob.
     CalibrationCommit,
+    /// The operator has driven every plunger to its reference and set the
+    /// controller's actual positions to 0 there: positions count from now,
+    /// and a latched `pump_reset` clears.
+    RereferencePumps,
 }
 
 /// The estimator's output for one cycle. A value that could not be computed is NaN.

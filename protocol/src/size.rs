@@ -21,6 +21,7 @@ pub const MAX_DEVICE_MESSAGE_LEN: usize = max(&[
     PONG,
     SETTINGS_REFUSED,
     STATE,
+    TAG,
 ]);
 /// Longest postcard encoding of a [`HostMessage`](crate::HostMessage): a `CalibrationChunk`.
 pub const MAX_HOST_MESSAGE_LEN: usize = max(&[
@@ -32,6 +33,7 @@ pub const MAX_HOST_MESSAGE_LEN: usize = max(&[
     CAL_BEGIN,
     CAL_CHUNK,
     CAL_COMMIT,
+    TAG,
 ]);
 
 /// Longest frame the device sends, terminator included.

@@ -10,9 +10,9 @@ use std::{
 use estimator_core::{Calibration, Estimator};
 use firmware::{
     Clock,
-    fault::Fault,
     tmcl::{PositionPoller, ResetCause, Tmcl, exchange_time_us},
 };
+use protocol::status::Fault;
 use virtual_rig::{
     MemoryPort, Plant, Rig, Script, SimTime,
     pumps::{BAUD, PumpFaults, SimTmcm},
@@ -201,11 +201,11 @@ fn the_device_raises_the_alarm_at_a_reset_and_keeps_it() {
     let after = rig.run(300_000, 100, &mut port);
     let first = after
         .iter()
-        .position(|c| c.faults.contains(Fault::PUMP_STALE))
-        .expect("the pumps' volumes go unknown");
+        .position(|c| c.faults.contains(Fault::PUMP_RESET))
+        .expect("the reset is named");
     assert!(after[first].t_us - injected_us <= 20_000);
     assert!(after[first..].iter().all(|c| {
-        c.faults.contains(Fault::PUMP_STALE)
+        c.faults.contains(Fault::PUMP_RESET | Fault::PUMP_STALE)
             && c.alarm
             && c.reading.volumes_ul[..6].iter().all(|v| v.is_nan())
     }));

@@ -114,6 +114,7 @@ impl McapLog {
             | DeviceMessage::SettingsAck
             | DeviceMessage::SettingsRefused { .. }
             | DeviceMessage::Pong { .. }
+            | DeviceMessage::PumpsRereferenced
             | DeviceMessage::State(_) => return Ok(()),
         };
         let data = serde_json::to_vec(&body).map_err(|e| self.error(e))?;

@@ -171,6 +171,7 @@ impl MonitorState {
             DeviceMessage::CalibrationRefused { .. }
             | DeviceMessage::SettingsAck
             | DeviceMessage::SettingsRefused { .. }
+            | DeviceMessage::PumpsRereferenced
             | DeviceMessage::Pong { .. } => {}
         }
     }
