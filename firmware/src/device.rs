@@ -427,10 +427,7 @@ where
             HostMessage::Ping { nonce } => {
                 self.link.send(&DeviceMessage::Pong { nonce });
             }
-            HostMessage::StartStream => {
-                self.streaming = true;
-                self.hello();
-            }
+            HostMessage::StartStream => self.streaming = true,
             HostMessage::StopStream => self.streaming = false,
             HostMessage::SetSettings(s) => self.apply_settings(&s),
             HostMessage::CalibrationBegin { total_len, crc32 } => {
@@ -523,6 +520,7 @@ where
     /// Tells the host what the device runs with.
     fn send_state(&mut self) {
         self.link.send(&DeviceMessage::State(DeviceState {
+            t_us: self.now_us,
             settings: self.config.settings,
             calibration_id: self.calibration_id(),
             calibration_source: self.calibration_source,

@@ -104,6 +104,8 @@ pub struct Hello {
 /// The settings and calibration a device runs with, and why it last started.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DeviceState {
+    /// Device time, µs since boot: going back, it says the device restarted.
+    pub t_us: u64,
     /// The settings in use (the host draws and logs with these).
     pub settings: Settings,
     /// Id of the calibration in use (0: none).

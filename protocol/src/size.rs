@@ -108,7 +108,7 @@ const CAL_REFUSED: usize = TAG + REFUSE_REASON;
 const SETTINGS_ACK: usize = TAG;
 const PONG: usize = TAG + U32;
 const SETTINGS_REFUSED: usize = TAG + vec(REFUSE_DETAIL_MAX, U8);
-const STATE: usize = TAG + SETTINGS + U32 + TAG + TAG;
+const STATE: usize = TAG + U64 + SETTINGS + U32 + TAG + TAG;
 
 const H_HELLO: usize = TAG;
 const PING: usize = TAG + U32;

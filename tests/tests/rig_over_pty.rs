@@ -42,6 +42,11 @@ impl std::ops::DerefMut for Running {
 /// Starts `otosense sim` writing its ground truth to `truth`; returns it and
 /// the pty path from its first line.
 fn start_sim(truth: &Path) -> (Running, String) {
+    start_sim_with(truth, &[])
+}
+
+/// [`start_sim`] with more of `sim`'s flags.
+fn start_sim_with(truth: &Path, flags: &[&str]) -> (Running, String) {
     let mut sim = Running(
         Command::new(otosense_bin())
             .args([
@@ -49,6 +54,7 @@ fn start_sim(truth: &Path) -> (Running, String) {
                 "--calibration",
                 sample("calibration.toml").to_str().unwrap(),
             ])
+            .args(flags)
             .arg("--truth")
             .arg(truth)
             .stdout(Stdio::piped())
@@ -325,4 +331,73 @@ fn settings_sent_to_the_rig_change_its_alarm() {
             assert_eq!(row["alarm"], "1", "seq {}", row["seq"]);
         }
     }
+}
+
+#[test]
+fn a_device_restart_is_warned_and_the_calibration_uploaded_again() {
+    let dir = tempfile::tempdir().unwrap();
+    // The operator's calibration: the rig's robot, under another id, so
+    // that the compiled-in one and the uploaded one can be told apart.
+    let sample_text = std::fs::read_to_string(sample("calibration.toml")).unwrap();
+    let ours = sample_text
+        .lines()
+        .map(|l| {
+            if l.starts_with("id = ") {
+                "id = 305419896"
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let cal = dir.path().join("ours.toml");
+    std::fs::write(&cal, ours).unwrap();
+    let (mut sim, port) = start_sim_with(
+        &dir.path().join("truth.csv"),
+        &["--fault", "4:device-reset"],
+    );
+    let mut mon = Running(
+        Command::new(otosense_bin())
+            .args(["monitor", "--port", &port, "--headless", "--duration", "8"])
+            .arg("--calibration")
+            .arg(&cal)
+            .arg("--log")
+            .arg(dir.path().join("run.csv"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let status = wait(&mut mon, Duration::from_secs(30));
+    interrupt(&sim);
+    wait(&mut sim, Duration::from_secs(10));
+    let said = output(&mut mon);
+    assert!(status.success(), "{said}");
+    let count = |what: &str| said.matches(what).count();
+    assert_eq!(count("the device restarted"), 1, "{said}");
+    // Once on connecting, once after the restart lost it.
+    assert_eq!(count("uploading 12345678"), 2, "{said}");
+    assert_eq!(
+        count("calibration 12345678 uploaded and in use"),
+        2,
+        "{said}"
+    );
+    assert_eq!(
+        count("WARNING: the calibration in use changed from 12345678 to f015e2b9"),
+        1,
+        "{said}"
+    );
+    let summary = said.lines().rfind(|l| l.starts_with("monitor: ")).unwrap();
+    assert!(summary.contains("1 device restarts"), "{summary}");
+    assert!(
+        summary.contains("calibration changed from 12345678 to f015e2b9"),
+        "{summary}"
+    );
+    // The log shows the restart: seq starts again from 0.
+    let log = read_csv(&dir.path().join("run.csv"));
+    let restarts = log
+        .windows(2)
+        .filter(|w| num(&w[1], "seq") < num(&w[0], "seq"))
+        .count();
+    assert_eq!(restarts, 1);
 }

@@ -21,6 +21,7 @@ use ratatui::{
 use serialport::SerialPort;
 
 use crate::{
+    cmd::upload,
     error::{Error, Result},
     monitor::{
         Session,
@@ -44,6 +45,8 @@ const REDRAW_EVERY: Duration = Duration::from_millis(40);
 const TICK_EVERY: Duration = Duration::from_secs(1);
 /// Pause between polls while there is no port to read.
 const IDLE: Duration = Duration::from_millis(20);
+/// An upload not acknowledged within this is sent again.
+const UPLOAD_AGAIN_AFTER: Duration = Duration::from_secs(3);
 
 /// `monitor`'s flags.
 #[derive(Debug, Clone)]
@@ -72,10 +75,14 @@ pub fn run(options: &Options) -> Result<()> {
     let target = Target::new(options.port.as_deref());
     let path = target.resolve()?;
     let port = link::open(&path, options.baud)?;
+    let upload = options.upload.as_deref().map(Upload::read).transpose()?;
     // Only now, so that a device not there leaves earlier recordings alone.
     let mut recorder = Recorder::open(options)?;
+    let mut session = Session::new();
+    session.state.expected_calibration = upload.as_ref().map(|u| u.id);
     let mut monitor = Monitor {
-        session: Session::new(),
+        session,
+        upload,
         target,
         baud: options.baud,
         port: None,
@@ -269,9 +276,32 @@ impl Screen {
     }
 }
 
+/// The calibration `monitor --calibration` keeps in use on the device.
+struct Upload {
+    id: u32,
+    messages: Vec<HostMessage>,
+    /// When it was last sent, until the device acknowledges it.
+    sent: Option<Instant>,
+}
+
+impl Upload {
+    fn read(path: &std::path::Path) -> Result<Self> {
+        let (blob, id) = upload::blob(path)?;
+        let messages = protocol::upload_messages(&blob)
+            .map_err(|e| Error::input(path, None, None, format!("cannot upload: {e:?}")))?
+            .collect();
+        Ok(Self {
+            id,
+            messages,
+            sent: None,
+        })
+    }
+}
+
 /// The link and what is known about it.
 struct Monitor {
     session: Session,
+    upload: Option<Upload>,
     target: Target,
     baud: u32,
     port: Option<Box<dyn SerialPort>>,
@@ -312,6 +342,7 @@ impl Monitor {
                 }
             }
             self.ask_hello(screen);
+            self.retry_upload(screen);
             if screen.tick(&self.session, self.started, wait) {
                 return Ok(());
             }
@@ -339,11 +370,37 @@ impl Monitor {
                     link::check_version(hello.protocol_version)?;
                     if self.hello_asked.take().is_some() {
                         screen.notice(format!(
-                            "{}: firmware {}, calibration {}, {} actuators",
+                            "{}: firmware {}, calibration {:08x}, {} actuators",
                             self.path,
                             printable(&hello.firmware_version),
                             hello.calibration_id,
                             hello.n_actuators
+                        ));
+                    }
+                }
+                DeviceMessage::State(state) => {
+                    if let Some((before, after)) = self.session.state.calibration_changed
+                        && state.calibration_id == after
+                    {
+                        screen.notice(format!(
+                            "WARNING: the calibration in use changed from {before:08x} to {after:08x}"
+                        ));
+                    }
+                    self.keep_calibration(state.calibration_id, screen);
+                }
+                DeviceMessage::CalibrationAck { id } => {
+                    if let Some(upload) = self.upload.as_mut().filter(|u| u.id == *id) {
+                        upload.sent = None;
+                        screen.notice(format!("calibration {id:08x} uploaded and in use"));
+                    }
+                }
+                DeviceMessage::CalibrationRefused { reason } => {
+                    if let Some(upload) = &mut self.upload {
+                        upload.sent = None;
+                        screen.notice(format!(
+                            "the device refused calibration {:08x}: {}",
+                            upload.id,
+                            upload::refused(reason)
                         ));
                     }
                 }
@@ -355,6 +412,11 @@ impl Monitor {
                 }
                 _ => {}
             }
+        }
+        if self.session.state.take_restart() {
+            // A restarted device does not stream until asked again.
+            screen.notice(format!("{}: the device restarted", self.path));
+            self.greet(screen);
         }
         recorder.flush_csv()
     }
@@ -381,6 +443,49 @@ impl Monitor {
         match link::send(port, &[HostMessage::Hello, HostMessage::StartStream]) {
             Err(e) if !is_quiet(&e) => self.disconnected(format!("cannot write: {e}"), screen),
             _ => self.hello_asked = Some(Instant::now()),
+        }
+    }
+
+    /// With `--calibration`: sends it whenever the device runs another
+    /// (after connecting, after a restart lost it), and again if an
+    /// upload goes unanswered.
+    fn keep_calibration(&mut self, in_use: u32, screen: &mut Screen) {
+        let Some(upload) = self.upload.as_mut() else {
+            return;
+        };
+        if in_use == upload.id {
+            upload.sent = None;
+            return;
+        }
+        if upload
+            .sent
+            .is_some_and(|t| t.elapsed() < UPLOAD_AGAIN_AFTER)
+        {
+            return;
+        }
+        let Some(port) = self.port.as_mut() else {
+            return;
+        };
+        upload.sent = Some(Instant::now());
+        match link::send(port, &upload.messages) {
+            Err(e) if !is_quiet(&e) => self.disconnected(format!("cannot write: {e}"), screen),
+            _ => screen.notice(format!(
+                "calibration {in_use:08x} in use: uploading {:08x}",
+                upload.id
+            )),
+        }
+    }
+
+    /// An upload the device has not answered is sent again.
+    fn retry_upload(&mut self, screen: &mut Screen) {
+        let unanswered = self
+            .upload
+            .as_ref()
+            .and_then(|u| u.sent)
+            .is_some_and(|t| t.elapsed() >= UPLOAD_AGAIN_AFTER);
+        let in_use = self.session.state.device_state.map(|s| s.calibration_id);
+        if let (true, Some(in_use)) = (unanswered, in_use) {
+            self.keep_calibration(in_use, screen);
         }
     }
 

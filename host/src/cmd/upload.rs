@@ -79,7 +79,8 @@ fn upload(device: &mut Exchange, messages: UploadMessages, id: u32) -> Result<()
     }
 }
 
-fn refused(reason: &RefuseReason) -> Error {
+/// The device's reason for refusing an upload, as one line.
+pub fn refused(reason: &RefuseReason) -> Error {
     let why = match reason {
         RefuseReason::BadLength => "the bytes it got do not add up to the announced length",
         RefuseReason::BadCrc => "the CRC of the bytes it got does not match",

@@ -92,7 +92,8 @@ pub struct MonitorState {
     /// until the device reports it, nothing is shown as safe.
     pub expected_calibration: Option<u32>,
     /// The calibration changed under this session (a restart lost an
-    /// upload, or someone else uploaded): what it was and what it became.
+    /// upload, or someone else uploaded): what it was and what it became,
+    /// the last time.
     pub calibration_changed: Option<(u32, u32)>,
     /// The last estimate.
     pub latest: Option<EstimateFrame>,
@@ -114,6 +115,10 @@ pub struct MonitorState {
     pub reconnects: u64,
     arrivals: VecDeque<Instant>,
     last_seq: Option<u32>,
+    /// The latest device time seen in any message.
+    last_device_us: Option<u64>,
+    /// A restart seen and not yet taken by [`MonitorState::take_restart`].
+    restart_seen: bool,
 }
 
 impl Default for MonitorState {
@@ -134,6 +139,8 @@ impl Default for MonitorState {
             reconnects: 0,
             arrivals: VecDeque::new(),
             last_seq: None,
+            last_device_us: None,
+            restart_seen: false,
         }
     }
 }
@@ -141,6 +148,14 @@ impl Default for MonitorState {
 impl MonitorState {
     /// Takes in one message received at `now`.
     pub fn apply(&mut self, message: &DeviceMessage, now: Instant) {
+        if let Some(t_us) = device_time_us(message) {
+            if self.last_device_us.is_some_and(|last| t_us < last) {
+                self.frames.restarts += 1;
+                self.restart_seen = true;
+                self.last_seq = None;
+            }
+            self.last_device_us = Some(t_us);
+        }
         match message {
             DeviceMessage::Hello(hello) => {
                 self.device = Some(DeviceInfo {
@@ -177,8 +192,11 @@ impl MonitorState {
     }
 
     fn device_state(&mut self, state: &DeviceState) {
+        // Not the upload this monitor makes, but one under it: a restart
+        // that lost it, or someone else's.
         if let Some(before) = &self.device_state
             && before.calibration_id != state.calibration_id
+            && self.expected_calibration != Some(state.calibration_id)
         {
             self.calibration_changed = Some((before.calibration_id, state.calibration_id));
         }
@@ -190,13 +208,10 @@ impl MonitorState {
 
     fn estimate(&mut self, frame: &EstimateFrame, now: Instant) {
         let f = &mut self.frames;
-        let restarted = self.latest.as_ref().is_some_and(|l| frame.t_us < l.t_us);
-        match self.last_seq {
-            Some(last) if frame.seq > last && !restarted => {
-                f.lost += u64::from(frame.seq - last - 1);
-            }
-            Some(last) if frame.seq <= last || restarted => f.restarts += 1,
-            _ => {}
+        if let Some(last) = self.last_seq
+            && frame.seq > last
+        {
+            f.lost += u64::from(frame.seq - last - 1);
         }
         self.last_seq = Some(frame.seq);
         f.received += 1;
@@ -257,6 +272,12 @@ impl MonitorState {
             )),
             None => Some(format!("calibration {wanted:08x} not confirmed yet")),
         }
+    }
+
+    /// Whether the device restarted since the last call: its time went
+    /// back (a restarted device has lost its stream and any upload).
+    pub fn take_restart(&mut self) -> bool {
+        std::mem::take(&mut self.restart_seen)
     }
 
     /// The settings the device runs with (the defaults until it says).
@@ -324,6 +345,16 @@ impl MonitorState {
             line += &format!(", disconnected from {port} at the end");
         }
         line + &format!(", {seconds:.1} s")
+    }
+}
+
+/// The device time a message carries, if any.
+fn device_time_us(message: &DeviceMessage) -> Option<u64> {
+    match message {
+        DeviceMessage::Estimate(f) => Some(f.t_us),
+        DeviceMessage::Fault { t_us, .. } | DeviceMessage::Log { t_us, .. } => Some(*t_us),
+        DeviceMessage::State(s) => Some(s.t_us),
+        _ => None,
     }
 }
 

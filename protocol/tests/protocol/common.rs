@@ -91,6 +91,7 @@ pub fn device_messages() -> std::vec::Vec<DeviceMessage> {
         DeviceMessage::SettingsRefused {
             detail: text("lever must be a finite number ≥ 0 mm"),
         },
+        DeviceMessage::PumpsRereferenced,
     ];
     let sources = [
         CalibrationSource::None,
@@ -110,6 +111,7 @@ pub fn device_messages() -> std::vec::Vec<DeviceMessage> {
     ];
     for (i, reset_cause) in causes.into_iter().enumerate() {
         all.push(DeviceMessage::State(DeviceState {
+            t_us: 5_000,
             settings: settings(),
             calibration_id: 77,
             calibration_source: sources[i % sources.len()],
@@ -155,6 +157,7 @@ pub fn host_messages() -> std::vec::Vec<HostMessage> {
             data: Vec::from_slice(&[0, 1, 2, 0xFF]).expect("short"),
         },
         HostMessage::CalibrationCommit,
+        HostMessage::RereferencePumps,
     ]
 }
 
@@ -227,6 +230,7 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
             detail: full_string::<REFUSE_DETAIL_MAX>(),
         },
         DeviceMessage::State(DeviceState {
+            t_us: u64::MAX,
             settings: Settings {
                 contact_threshold_mn: Some(BUSY),
                 lever_mm: BUSY,
@@ -237,6 +241,7 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
             calibration_source: CalibrationSource::Uploaded,
             reset_cause: ResetCause::Unknown,
         }),
+        DeviceMessage::PumpsRereferenced,
     ]
 }
 
@@ -264,5 +269,6 @@ pub fn largest_host_messages() -> std::vec::Vec<HostMessage> {
             data,
         },
         HostMessage::CalibrationCommit,
+        HostMessage::RereferencePumps,
     ]
 }

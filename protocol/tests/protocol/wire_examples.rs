@@ -94,18 +94,18 @@ fn discriminants_are_as_documented() {
         .map(|m| first_byte(postcard_bytes(m)))
         .collect();
     // device_messages(): Hello, Estimate, Fault, CalibrationAck, SettingsAck, Pong,
-    // SettingsRefused, 9 × State, 5 × Log, 6 × CalibrationRefused.
+    // SettingsRefused, PumpsRereferenced, 9 × State, 5 × Log, 6 × CalibrationRefused.
     assert_eq!(
         device,
         [
-            0, 1, 2, 4, 6, 7, 8, 9, 9, 9, 9, 9, 9, 9, 9, 9, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5
+            0, 1, 2, 4, 6, 7, 8, 10, 9, 9, 9, 9, 9, 9, 9, 9, 9, 3, 3, 3, 3, 3, 5, 5, 5, 5, 5, 5
         ]
     );
     let host: std::vec::Vec<u8> = host_messages()
         .iter()
         .map(|m| first_byte(postcard_bytes(m)))
         .collect();
-    assert_eq!(host, [0, 1, 2, 3, 4, 4, 5, 6, 7]);
+    assert_eq!(host, [0, 1, 2, 3, 4, 4, 5, 6, 7, 8]);
 
     let levels = [
         LogLevel::Error,
@@ -138,15 +138,16 @@ fn hello_layout_is_frozen() {
 #[test]
 fn state_layout() {
     let state = DeviceMessage::State(protocol::DeviceState {
+        t_us: 1_000,
         settings: protocol::Settings::default(),
         calibration_id: 300,
         calibration_source: protocol::CalibrationSource::Uploaded,
         reset_cause: protocol::ResetCause::Watchdog,
     });
-    // Settings (None, 12.5, 1.45, 0.05), id 300, Uploaded = 2, Watchdog = 2.
+    // 1000 µs, settings (None, 12.5, 1.45, 0.05), id 300, Uploaded = 2, Watchdog = 2.
     assert_eq!(
         postcard_bytes(&state),
-        "09 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d ac 02 02 02"
+        "09 e8 07 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d ac 02 02 02"
     );
 }
 
