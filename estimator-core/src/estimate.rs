@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{
     MAX_ACTUATORS, Real, Settings,
-    calibration::{Calibration, CalibrationError},
+    calibration::{Actuator, Calibration, CalibrationError},
     geometry::Geometry,
     ldlt::Ldlt4,
 };
@@ -26,16 +26,24 @@ bitflags! {
         const ILL_CONDITIONED = 1 << 2;
         /// A result came out non-finite although every input was valid.
         const NUMERIC_FAULT = 1 << 3;
+        /// A sensor repeats its reading to the bit: it has frozen
+        /// ([`crate::plausibility`]).
+        const SENSOR_STUCK = 1 << 4;
+        /// An actuator reads below its free-inflation curve beyond its
+        /// noise: fluid lost, air, or a sensor offset ([`crate::plausibility`]).
+        const PRESSURE_IMPLAUSIBLE = 1 << 5;
     }
 }
 
 impl Status {
     /// Each flag with its name in estimate files (`status` column).
-    pub const NAMES: [(Status, &'static str); 4] = [
+    pub const NAMES: [(Status, &'static str); 6] = [
         (Status::SENSOR_FAULT, "sensor_fault"),
         (Status::VOLUME_OUT_OF_RANGE, "volume_out_of_range"),
         (Status::ILL_CONDITIONED, "ill_conditioned"),
         (Status::NUMERIC_FAULT, "numeric_fault"),
+        (Status::SENSOR_STUCK, "sensor_stuck"),
+        (Status::PRESSURE_IMPLAUSIBLE, "pressure_implausible"),
     ];
 }
 
@@ -179,6 +187,15 @@ impl<T: Real> Estimator<T> {
         self.geometry.is_empty()
     }
 
+    /// Actuator `i`'s force before the contact rule (eq. 4 times the force
+    /// transmission, mN) at volume `v` and pressure `p`; NaN for no such actuator.
+    pub fn raw_force_mn(&self, i: usize, v: T, p: T) -> T {
+        match (self.calibration.actuators.get(i), self.ambient_kpa.get(i)) {
+            (Some(a), Some(&ambient)) => raw_force_mn(a, ambient, v, p),
+            _ => T::nan(),
+        }
+    }
+
     /// Replaces the ambient pressures (see [`crate::zeroing`]); non-finite
     /// entries keep the calibration's value.
     pub fn set_ambient_kpa(&mut self, ambient_kpa: &[T]) {
@@ -218,9 +235,7 @@ impl<T: Real> Estimator<T> {
             if !(v >= lo && v <= hi) {
                 status |= Status::VOLUME_OUT_OF_RANGE;
             }
-            // eq. 4 and the force transmission
-            let p_ext = p - ambient - a.p_int_gauge_kpa.eval(v);
-            let f_raw = a.transmission_mn_per_kpa.eval(v) * p_ext;
+            let f_raw = raw_force_mn(a, ambient, v, p);
             // eq. 10, with the noise floor as the default threshold
             let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);
             if f_raw > threshold {
@@ -274,6 +289,12 @@ impl<T: Real> Estimator<T> {
         estimate.alarm = !status.is_empty() || !(estimate.tip_mm <= settings.admissible_radius_mm);
         estimate
     }
+}
+
+/// Eq. 4 and the force transmission: `a(V) · (P − ambient − P_int(V))`.
+fn raw_force_mn<T: Real>(a: &Actuator<T>, ambient: T, v: T, p: T) -> T {
+    let p_ext = p - ambient - a.p_int_gauge_kpa.eval(v);
+    a.transmission_mn_per_kpa.eval(v) * p_ext
 }
 
 /// Where the needle tip is moved to at the target, a lever `L` beyond the

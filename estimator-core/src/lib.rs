@@ -14,6 +14,8 @@
 //! - [`settings`]: the contact threshold and the alarm's geometry, checked.
 //! - [`alarm`]: the alarm rule's latch, the same on the device and offline.
 //! - [`zeroing`]: ambient pressure from a recording's zero-volume start.
+//! - [`plausibility`]: readings well-formed but impossible (a frozen
+//!   sensor, a pressure below the free-inflation curve), across cycles.
 //! - [`fit`]: building a calibration from characterisation sweeps (host side).
 #![no_std]
 #![deny(missing_docs)]
@@ -25,6 +27,7 @@ pub mod estimate;
 pub mod fit;
 pub mod geometry;
 mod ldlt;
+pub mod plausibility;
 mod real;
 pub mod settings;
 pub mod zeroing;

@@ -15,7 +15,7 @@ use embedded_hal::{digital::OutputPin, i2c::I2c};
 use embedded_io::{Read, ReadReady, Write, WriteReady};
 use estimator_core::{
     AlarmLatch, Calibration, Estimate, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
-    zeroing::AmbientZeroing,
+    plausibility::Plausibility, zeroing::AmbientZeroing,
 };
 use protocol::{
     CalibrationSource, DeviceMessage, DeviceState, EstimateFrame, Hello, HostMessage, LogLevel,
@@ -145,6 +145,7 @@ pub struct Device<S, U, A, L, const N: usize> {
     estimator: Option<Estimator<f32>>,
     calibration_source: CalibrationSource,
     zeroing: AmbientZeroing<f32>,
+    plausibility: Plausibility<f32>,
     upload: UploadAssembler<CALIBRATION_BLOB_MAX>,
     config: DeviceConfig<N>,
     streaming: bool,
@@ -247,6 +248,7 @@ where
             estimator: None,
             calibration_source: CalibrationSource::None,
             zeroing: AmbientZeroing::default(),
+            plausibility: Plausibility::default(),
             upload: UploadAssembler::new(),
             config,
             streaming: false,
@@ -391,7 +393,8 @@ where
     }
 
     /// The estimate of `reading` (ambient taken while the rig starts at
-    /// zero volume), and the faults with the calibration's.
+    /// zero volume) with the plausibility flags of the readings so far, and
+    /// the faults with the calibration's.
     fn estimate(&mut self, reading: &Reading<f32>, faults: Fault) -> (Estimate<f32>, Fault) {
         let Some(estimator) = &mut self.estimator else {
             return (
@@ -403,7 +406,9 @@ where
             let ambient = self.zeroing.ambient_kpa(estimator.calibration());
             estimator.set_ambient_kpa(&ambient);
         }
-        (estimator.step(&self.config.settings, reading), faults)
+        let mut estimate = estimator.step(&self.config.settings, reading);
+        estimate.flag(self.plausibility.check(estimator, reading));
+        (estimate, faults)
     }
 
     /// Tells the host when the set of faults changes.

@@ -227,7 +227,9 @@ struct RigArgs {
     #[arg(long, value_name = "N", default_value_t = 1)]
     seed: u64,
     /// Inject a fault: AT_S:WHAT[:UNTIL_S], WHAT = sensorN-missing | sensorN-busy |
-    /// sensorN-error | pump-silent | pump-refuse | device-reset (repeatable).
+    /// sensorN-error | sensorN-stuck | mux-wrong | bus-stuck | pump-silent | pump-refuse |
+    /// pump-reset | actuatorN-leak | device-reset (no UNTIL_S); repeatable. docs/faults.md
+    /// says what each does and what the device reports.
     #[arg(long = "fault", value_name = "SPEC")]
     faults: Vec<sim::FaultPlan>,
     /// The robot outside the canal, its actuators swept 0 → max → 0 three

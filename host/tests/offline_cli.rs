@@ -329,3 +329,88 @@ fn evaluate_splits_a_wrench_when_no_actuator_forces_are_given() {
     let f1 = v["f1_mn"]["mae"].as_f64().unwrap();
     assert!(f1 > 300.0 && f1 < 600.0, "{f1}");
 }
+
+/// The estimates file's rows as named cells.
+fn rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_lever_setting_reaches_every_rows_tip() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("est.csv");
+    let o = otosense(&[
+        "estimate",
+        "--calibration",
+        &sample("calibration.toml"),
+        "--input",
+        &sample("rot_1.csv.gz"),
+        "-o",
+        out.to_str().unwrap(),
+        "--lever-mm",
+        "20",
+    ]);
+    assert!(o.status.success(), "{o:?}");
+    let mut checked = 0;
+    for row in rows(&out) {
+        let num = |k: &str| row[k].parse::<f64>().ok();
+        let (Some(dx), Some(dy), Some(thx), Some(thy), Some(tip)) = (
+            num("dx_mm"),
+            num("dy_mm"),
+            num("thx_deg"),
+            num("thy_deg"),
+            num("tip_mm"),
+        ) else {
+            continue;
+        };
+        let (thx, thy) = (thx.to_radians(), thy.to_radians());
+        let expected = (dx + 20.0 * thy).hypot(dy - 20.0 * thx);
+        // The cells are rounded: 1e-5 mm and 1e-4 °, × 20 mm.
+        assert!((tip - expected).abs() < 1e-4, "{tip} ≠ {expected}");
+        checked += 1;
+    }
+    assert!(checked > 1000, "{checked} rows with a tip");
+}
+
+#[test]
+fn settings_the_device_would_refuse_are_usage_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let trial = write(dir.path(), "t.csv", format!("{HEADER}{ROW}").as_bytes());
+    for flags in [
+        ["--contact-threshold-mn", "-1"],
+        ["--lever-mm", "nan"],
+        ["--admissible-radius-mm", "0"],
+        ["--clear-margin-mm", "2"],
+    ] {
+        let out = dir.path().join("est.csv");
+        let o = otosense(&[
+            "estimate",
+            "--calibration",
+            &sample("calibration.toml"),
+            "--input",
+            trial.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            flags[0],
+            flags[1],
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{flags:?}: {o:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("the device would refuse these settings"),
+            "{err}"
+        );
+        assert!(!out.exists(), "nothing written");
+    }
+}

@@ -54,6 +54,12 @@ pub enum Sweep {
     InTurn,
 }
 
+/// How fast a leaking actuator loses fluid (µL/s), its pump standing still.
+pub const LEAK_UL_PER_S: f64 = 100.0;
+/// A leaking actuator has left contact once it has lost this share of its
+/// volume (its membrane no longer reaches the lumen).
+const LEAK_OUT_OF_CONTACT: f64 = 0.2;
+
 /// Sweeps 0 → max → 0 per actuator in a free-inflation run.
 pub const SWEEPS: usize = 3;
 /// Seconds of one sweep (up and down): about 190 µL/s for the paper's
@@ -151,6 +157,8 @@ pub struct Plant {
     deployed_ul: [f64; MAX_ACTUATORS],
     noise: Normal<f64>,
     rng: StdRng,
+    /// Since when each actuator leaks (s), if it does.
+    leaks: [Option<f64>; MAX_ACTUATORS],
 }
 
 impl Plant {
@@ -180,6 +188,23 @@ impl Plant {
             deployed_ul,
             noise,
             rng,
+            leaks: [None; MAX_ACTUATORS],
+        }
+    }
+
+    /// Actuator `i` starts leaking at `from_s`, or (`None`) is mended and
+    /// refilled.
+    pub fn leak(&mut self, i: usize, from_s: Option<f64>) {
+        if let Some(slot) = self.leaks.get_mut(i) {
+            *slot = from_s;
+        }
+    }
+
+    /// Fluid actuator `i` has lost by `t_s` out of `volume_ul` (µL).
+    fn leaked_ul(&self, i: usize, volume_ul: f64, t_s: f64) -> f64 {
+        match self.leaks.get(i).copied().flatten() {
+            Some(from) => (LEAK_UL_PER_S * (t_s - from).max(0.0)).min(volume_ul),
+            None => 0.0,
         }
     }
 
@@ -268,8 +293,9 @@ impl Plant {
             let v = s * self.deployed_ul[i];
             volumes_ul[i] = v;
             let push = a.stiffness_n_per_mm.eval(v) * 1e3 * q.get(i).copied().unwrap_or(0.0);
+            let lost = self.leaked_ul(i, v, t_s) / (LEAK_OUT_OF_CONTACT * v).max(1e-9);
             forces_mn[i] = if preload > 0.0 {
-                (preload + push).max(0.0)
+                (preload + push).max(0.0) * (1.0 - lost).clamp(0.0, 1.0)
             } else {
                 0.0
             };
@@ -289,7 +315,8 @@ impl Plant {
         let Some(a) = self.truth.calibration().actuators.get(i) else {
             return f64::NAN;
         };
-        let v = truth.volumes_ul[i];
+        // What is in the actuator: its pump's volume, less what leaked.
+        let v = truth.volumes_ul[i] - self.leaked_ul(i, truth.volumes_ul[i], t_s);
         let external = truth.forces_mn[i] / a.transmission_mn_per_kpa.eval(v);
         let noise = self.noise.sample(&mut self.rng);
         a.ambient_kpa + self.script.offset_kpa + a.p_int_gauge_kpa.eval(v) + external + noise

@@ -146,6 +146,12 @@ impl<const N: usize> Rig<N> {
         self.device.as_mut()?.poll(&self.time, host)
     }
 
+    /// Actuator `i` (0-based) starts leaking now (`true`), or is mended.
+    pub fn leak(&mut self, i: usize, on: bool) {
+        let now_s = firmware::Clock::now_us(&self.time) as f64 * 1e-6;
+        self.plant.borrow_mut().leak(i, on.then_some(now_s));
+    }
+
     /// Restarts the device as a watchdog reset would: everything it learnt
     /// since boot (uploaded calibration, settings, ambient, the stream) is
     /// lost; it boots again with its compiled-in calibration and settings,

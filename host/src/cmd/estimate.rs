@@ -12,7 +12,9 @@
 use std::{io::Write, path::Path, time::Instant};
 
 use estimator_core::{
-    AlarmLatch, Estimator, MAX_ACTUATORS, Reading, Settings, zeroing::AmbientZeroing,
+    AlarmLatch, Estimator, MAX_ACTUATORS, Reading, Settings,
+    plausibility::{self, Plausibility},
+    zeroing::AmbientZeroing,
 };
 use protocol::{
     EstimateFrame,
@@ -314,8 +316,9 @@ impl<'a> Trial<'a> {
                 .par_iter()
                 .enumerate()
                 .for_each_with(tx, |tx, (i, &(offset, chunk))| {
+                    let lead = lead_in(self.body, offset, plausibility::HISTORY);
                     let out = self
-                        .estimate_chunk(chunk, estimator, settings)
+                        .estimate_chunk(lead, chunk, estimator, settings)
                         .map_err(|e| relocate(e, self.data, self.head.len() + 1 + offset));
                     progress.inc();
                     // A writer that stopped at an error needs no more chunks.
@@ -331,8 +334,11 @@ impl<'a> Trial<'a> {
         Ok(totals)
     }
 
+    /// Estimates `chunk`'s rows, after `lead`, the rows before it that the
+    /// plausibility flags depend on (already checked, in the chunk before).
     fn estimate_chunk(
         &self,
+        lead: &[u8],
         chunk: &[u8],
         estimator: &Estimator<f32>,
         settings: &Settings<f32>,
@@ -341,11 +347,19 @@ impl<'a> Trial<'a> {
         let mut out = Vec::with_capacity(chunk.len() * 3);
         let mut verdicts = Vec::new();
         let mut ends = Vec::with_capacity(cols.width);
+        let mut plausibility = Plausibility::default();
+        for (line, bytes) in lines(lead) {
+            cut(bytes, &mut ends);
+            if let Ok(row) = parse_row(bytes, &ends, cols, &self.header, self.path, line) {
+                plausibility.check(estimator, &row.reading);
+            }
+        }
         // Lines within the chunk are 1-based; `relocate` adds what precedes it.
         for (line, bytes) in lines(chunk) {
             cut(bytes, &mut ends);
             let row = parse_row(bytes, &ends, cols, &self.header, self.path, line)?;
-            let e = estimator.step(settings, &row.reading);
+            let mut e = estimator.step(settings, &row.reading);
+            e.flag(plausibility.check(estimator, &row.reading));
             // The alarm is latched by the writer, in order.
             let frame = EstimateFrame::of_estimate(&row.reading, &e, cols.n, row.recorded, false);
             out.extend_from_slice(field(bytes, &ends, cols.t).trim_ascii());
@@ -437,6 +451,16 @@ impl<'a> Output<'a> {
             self.totals.alarms += u64::from(alarm);
         }
     }
+}
+
+/// The last `n` lines of `body` before `offset` (a line start).
+fn lead_in(body: &[u8], offset: usize, n: usize) -> &[u8] {
+    let before = body.get(..offset).unwrap_or_default();
+    // The newline ending the line before `offset` is the first one found.
+    let start = memchr::memrchr_iter(b'\n', before)
+        .nth(n)
+        .map_or(0, |i| i + 1);
+    before.get(start..).unwrap_or_default()
 }
 
 /// Cuts `body` into pieces of about `target` bytes that end at line ends,

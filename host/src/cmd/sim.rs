@@ -47,6 +47,16 @@ pub enum Fault {
     PumpSilent,
     /// The pump controller refuses every request.
     PumpRefuse,
+    /// Sensor N answers OK, always with the same count.
+    SensorStuck(usize),
+    /// The mux switches to the next channel, not the one asked for.
+    MuxWrong,
+    /// A device holds SDA low: every transaction fails.
+    BusStuck,
+    /// The pump controller restarts: positions read 0, its settings lost.
+    PumpReset,
+    /// Actuator N loses fluid at 100 µL/s, its pump standing still.
+    ActuatorLeak(usize),
     /// The device restarts, as a watchdog reset would (no end).
     DeviceReset,
 }
@@ -58,7 +68,7 @@ impl std::str::FromStr for FaultPlan {
     fn from_str(s: &str) -> std::result::Result<Self, String> {
         let usage = || {
             format!(
-                "'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, pump-silent, pump-refuse, device-reset (no UNTIL_S)"
+                "'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, sensorN-stuck, mux-wrong, bus-stuck, pump-silent, pump-refuse, pump-reset, actuatorN-leak, device-reset (no UNTIL_S)"
             )
         };
         let mut parts = s.split(':');
@@ -77,7 +87,7 @@ impl std::str::FromStr for FaultPlan {
             ),
             None => None,
         };
-        let sensor = |rest: &str| -> std::result::Result<(usize, String), String> {
+        let numbered = |rest: &str| -> std::result::Result<(usize, String), String> {
             let (n, kind) = rest.split_once('-').ok_or_else(usage)?;
             let n: usize = n
                 .parse()
@@ -90,13 +100,21 @@ impl std::str::FromStr for FaultPlan {
             "device-reset" if until_s.is_none() => Fault::DeviceReset,
             "pump-silent" => Fault::PumpSilent,
             "pump-refuse" => Fault::PumpRefuse,
-            w => match w.strip_prefix("sensor").map(sensor) {
-                Some(Ok((n, kind))) => match kind.as_str() {
+            "pump-reset" => Fault::PumpReset,
+            "mux-wrong" => Fault::MuxWrong,
+            "bus-stuck" => Fault::BusStuck,
+            w => match (
+                w.strip_prefix("sensor").map(numbered),
+                w.strip_prefix("actuator").map(numbered),
+            ) {
+                (Some(Ok((n, kind))), _) => match kind.as_str() {
                     "missing" => Fault::SensorMissing(n),
                     "busy" => Fault::SensorBusy(n),
                     "error" => Fault::SensorError(n),
+                    "stuck" => Fault::SensorStuck(n),
                     _ => return Err(usage()),
                 },
+                (_, Some(Ok((n, kind)))) if kind == "leak" => Fault::ActuatorLeak(n),
                 _ => return Err(usage()),
             },
         };
@@ -122,7 +140,14 @@ fn apply<const N: usize>(rig: &mut Rig<N>, fault: Fault, on: bool) {
             injector.sensor(n - 1, |f| f.error_bits = if on { 0x04 } else { 0 });
         }
         Fault::PumpSilent => injector.pumps(|f| f.silent = on),
+        Fault::SensorStuck(n) => {
+            injector.sensor(n - 1, |f| f.stuck = on);
+        }
+        Fault::MuxWrong => injector.bus(|f| f.mux_wrong = on),
+        Fault::BusStuck => injector.bus(|f| f.stuck = on),
         Fault::PumpRefuse => injector.pumps(|f| f.refuse = on),
+        Fault::PumpReset => injector.pumps(|f| f.reset = on),
+        Fault::ActuatorLeak(n) => rig.leak(n - 1, on),
         Fault::DeviceReset => {
             if on {
                 rig.reset_device();
