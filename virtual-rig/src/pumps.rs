@@ -32,6 +32,11 @@ pub struct PumpFaults {
     /// variables with it, is gone. Turning it off changes nothing; on
     /// again is another restart.
     pub reset: bool,
+    /// The operator re-references the pumps at the controller (each
+    /// plunger driven to its reference, the actual position set to 0
+    /// there): the axes count from the syringes' references again. Taken
+    /// by the controller at its next request, which clears it.
+    pub rereference: bool,
 }
 
 /// The simulated controller, as the firmware's serial port sees it.
@@ -119,6 +124,13 @@ impl SimTmcm {
     fn answer(&mut self, bytes: &[u8; tmcl::FRAME_LEN]) {
         let faults = self.faults.get();
         self.restart_if_reset(faults);
+        if faults.rereference {
+            self.zero_microsteps.clear();
+            self.faults.set(PumpFaults {
+                rereference: false,
+                ..faults
+            });
+        }
         if faults.silent {
             return;
         }

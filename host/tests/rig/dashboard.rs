@@ -133,7 +133,7 @@ fn safe_is_green_with_every_reading() {
     assert_eq!(buffer[(x, y)].bg, Color::Green);
     find(
         &buffer,
-        "firmware 0.1.0-test · calibration 77 · 6 actuators",
+        "firmware 0.1.0-test · calibration 0000004d · 6 actuators",
     );
     find(&buffer, "60 fps · frames 60 · lost 0");
 }

@@ -95,7 +95,7 @@ fn every_frame_sent_is_logged_and_garbage_is_counted() {
         "{err}"
     );
     assert!(
-        err.contains("firmware 0.1.0-test, calibration 77, 6 actuators"),
+        err.contains("firmware 0.1.0-test, calibration 0000004d, 6 actuators"),
         "{err}"
     );
     assert_eq!(estimate_count(&mcap), 200);
