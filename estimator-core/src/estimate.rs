@@ -1,4 +1,4 @@
-//! The estimate step (paper eqs. 4–10 and INTERFACES.md §2): from each
+//! The estimate step (paper eqs. 4–10 and docs/interfaces.md "The estimator"): from each
 //! actuator's volume and pressure to contact, forces, wrench, deflection,
 //! needle-tip deflection and the alarm. Allocation-free and panic-free on
 //! any input; whatever cannot be trusted is flagged and raises the alarm.
@@ -209,7 +209,7 @@ impl<T: Real> Estimator<T> {
         }
     }
 
-    /// One estimate (INTERFACES.md §2).
+    /// One estimate (docs/interfaces.md "The estimator").
     pub fn step(&self, settings: &Settings<T>, reading: &Reading<T>) -> Estimate<T> {
         let nan = T::nan();
         let mut status = Status::empty();

@@ -6,7 +6,7 @@ use nalgebra::{Matrix4, Vector4};
 
 use crate::{MAX_ACTUATORS, Real, ldlt::Ldlt4};
 
-/// Actuator angles of the paper's robot, in degrees (INTERFACES.md §1).
+/// Actuator angles of the paper's robot, in degrees (docs/interfaces.md "Frames and signs").
 pub const PAPER_PHI_DEG: [f64; 6] = [90.0, 210.0, 330.0, 270.0, 30.0, 150.0];
 /// Actuator axial offsets of the paper's robot, `±r` with `r = 3.5 mm`.
 pub const PAPER_Z_MM: [f64; 6] = [3.5, 3.5, 3.5, -3.5, -3.5, -3.5];

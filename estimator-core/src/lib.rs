@@ -4,7 +4,7 @@
 //! deflection, with an alarm when the tip could leave the safe target.
 //!
 //! `no_std` and allocation-free: the Teensy runs this crate and the host runs
-//! the very same code. The equations are fixed by `INTERFACES.md` §2; every
+//! the very same code. The equations are fixed by docs/interfaces.md "The estimator"; every
 //! one of them lives here once.
 //!
 //! - [`geometry`]: the actuation matrix `H` from each actuator's angle and offset.

@@ -1,4 +1,4 @@
-//! Ambient zeroing (INTERFACES.md §4, `--zero auto`): while a recording
+//! Ambient zeroing (docs/interfaces.md "Command line", `--zero auto`): while a recording
 //! starts at zero volume, the mean pressure of each sensor is its ambient,
 //! so that weather or a sensor offset since calibration does not read as force.
 

@@ -18,7 +18,7 @@ use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_
 use otosense::cmd::estimate::{Zero, run};
 
 const ROWS: usize = 1_000_000;
-/// The columns `estimate` reads (INTERFACES.md §3.3), without references.
+/// The columns `estimate` reads (docs/interfaces.md "Trial"), without references.
 const COLUMNS: [&str; 13] = [
     "t_s", "v1_ul", "v2_ul", "v3_ul", "v4_ul", "v5_ul", "v6_ul", "p1_kpa", "p2_kpa", "p3_kpa",
     "p4_kpa", "p5_kpa", "p6_kpa",

@@ -1,4 +1,4 @@
-//! The estimates file (INTERFACES.md §3.4): columns and fast row formatting,
+//! The estimates file (docs/interfaces.md "Estimates"): columns and fast row formatting,
 //! shared by `estimate` and the live logger.
 
 use protocol::{EstimateFrame, status::status_names};

@@ -5,7 +5,7 @@ use std::{path::PathBuf, process::ExitCode, time::Duration};
 use clap::{CommandFactory, Parser, Subcommand, error::ErrorKind};
 use estimator_core::Settings;
 use otosense::{
-    cmd::{calibrate, demo, estimate, evaluate, flash, monitor, plot, settings, sim, upload},
+    cmd::{calibrate, demo, estimate, evaluate, flash, monitor, plot, pumps, settings, sim, upload},
     error::Result,
     flags::{PortArgs, SettingsArgs},
 };
@@ -101,6 +101,11 @@ enum Command {
     Calibration {
         #[command(subcommand)]
         command: CalibrationCommand,
+    },
+    /// The device's pumps.
+    Pumps {
+        #[command(subcommand)]
+        command: PumpsCommand,
     },
     /// Change the device's contact threshold and alarm, and wait for its answer.
     #[command(
@@ -287,6 +292,17 @@ impl RigArgs {
 }
 
 #[derive(Subcommand)]
+enum PumpsCommand {
+    /// After a pump controller restart (`pump_reset`): every plunger driven to
+    /// its reference and the controller's actual positions set to 0 there,
+    /// tell the device to count from here.
+    Rereference {
+        #[command(flatten)]
+        port: PortArgs,
+    },
+}
+
+#[derive(Subcommand)]
 enum CalibrationCommand {
     /// Send a calibration to the device and wait for it to be accepted.
     Upload {
@@ -379,6 +395,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Calibration {
             command: CalibrationCommand::Upload { calibration, port },
         } => upload::run(&calibration, port.port.as_deref(), port.baud),
+        Command::Pumps {
+            command: PumpsCommand::Rereference { port },
+        } => pumps::rereference(port.port.as_deref(), port.baud),
         Command::Settings { settings, port } => {
             let wanted = settings_of("settings", &settings);
             settings::run(&wanted, port.port.as_deref(), port.baud)

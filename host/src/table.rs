@@ -1,4 +1,4 @@
-//! Reading the contract's CSV files (INTERFACES.md §3): one header line,
+//! Reading the contract's CSV files (docs/interfaces.md "Files"): one header line,
 //! columns found by name, numbers parsed with their place named on error.
 
 use std::path::{Path, PathBuf};

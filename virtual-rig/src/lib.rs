@@ -1,4 +1,4 @@
-//! The rig without hardware. A robot in a lumen (the model of INTERFACES.md
+//! The rig without hardware. A robot in a lumen (the model of docs/interfaces.md
 //! §2, with sensor noise, a scripted load and injectable faults) drives six
 //! simulated MPRLS0025PA sensors behind a simulated TCA9548A and a simulated
 //! TMCM-6214 answering TMCL; the firmware's own device loop runs against

@@ -1,7 +1,7 @@
 //! The robot in a lumen: what the actuators' volumes, forces and pressures
 //! really are at any moment of a scripted run.
 //!
-//! The truth is a calibration's own model (INTERFACES.md §2): inflated
+//! The truth is a calibration's own model (docs/interfaces.md "The estimator"): inflated
 //! against the lumen, every actuator presses it with an equal preload; the
 //! lumen then moves the robot by a deflection `u(t)`, so each actuator is
 //! compressed by `q = Hᵀu` and pushes `f = preload + k(V)·q` (never pulls);

@@ -1,5 +1,5 @@
 //! Building a calibration from characterisation recordings
-//! (INTERFACES.md §3.1–3.2).
+//! (docs/interfaces.md "Inflation" and "Loading characterisation").
 //!
 //! Per actuator:
 //! - `P_int(V)`: a least-squares cubic spline through the free-inflation

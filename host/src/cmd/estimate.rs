@@ -83,7 +83,7 @@ impl Columns {
 }
 
 /// Where each cell of a data line ends (the comma after it, or the line's
-/// end). Trial files are plain numbers (INTERFACES.md §3: no units, nothing
+/// end). Trial files are plain numbers (docs/interfaces.md "Files": no units, nothing
 /// to quote), so cutting at commas is exact and several times cheaper than
 /// a general CSV reader; a quoted cell reads as a malformed number and is
 /// reported as one.

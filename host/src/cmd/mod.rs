@@ -7,6 +7,7 @@ pub mod evaluate;
 pub mod flash;
 pub mod monitor;
 pub mod plot;
+pub mod pumps;
 pub mod settings;
 pub mod sim;
 pub mod upload;

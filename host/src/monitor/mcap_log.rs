@@ -226,7 +226,7 @@ fn schemas() -> [(&'static str, &'static str, Value); 4] {
         |what: &str| json!({"type": "array", "items": {"type": "string"}, "description": what});
     let estimate = json!({
         "title": "otosense.Estimate",
-        "description": "One estimator cycle of the device (INTERFACES.md §3.4 quantities)",
+        "description": "One estimator cycle of the device (the quantities of docs/interfaces.md, Estimates)",
         "type": "object",
         "properties": {
             "seq": {"type": "integer", "description": "cycle counter since boot; a gap is a lost frame"},
