@@ -5,7 +5,9 @@ use std::{path::PathBuf, process::ExitCode, time::Duration};
 use clap::{CommandFactory, Parser, Subcommand, error::ErrorKind};
 use estimator_core::Settings;
 use otosense::{
-    cmd::{calibrate, demo, estimate, evaluate, flash, monitor, plot, pumps, settings, sim, upload},
+    cmd::{
+        calibrate, demo, estimate, evaluate, flash, monitor, plot, pumps, settings, sim, upload,
+    },
     error::Result,
     flags::{PortArgs, SettingsArgs},
 };

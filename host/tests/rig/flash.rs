@@ -200,3 +200,59 @@ fn a_failed_build_quotes_cargo() {
         "otosense: building the firmware failed: error: the package firmware does not have the feature board"
     );
 }
+
+#[test]
+fn a_calibration_and_settings_are_handed_to_the_build_and_output_loads_nothing() {
+    let bench = Bench::new();
+    let elf = bench.dir.path().join("firmware");
+    let seen = bench.dir.path().join("build-env");
+    let json = format!(
+        r#"{{"reason":"compiler-artifact","target":{{"name":"firmware"}},"executable":"{}"}}"#,
+        elf.display()
+    );
+    bench.tool(
+        "cargo",
+        &format!(
+            "echo \"$OTOSENSE_CALIBRATION\" > '{seen}'\necho \"$OTOSENSE_SETTINGS\" >> '{seen}'\n\
+             : > '{elf}'\necho '{json}'",
+            seen = seen.display(),
+            elf = elf.display()
+        ),
+    );
+    bench.tool("arm-none-eabi-objcopy", "echo ':00000001FF' > \"$4\"");
+    bench.loader("must not run", 0);
+    let calibration = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/sample/calibration.toml");
+    let hex = bench.dir.path().join("fw.hex");
+    let out = bench.flash(&[
+        "--calibration",
+        calibration.to_str().unwrap(),
+        "--lever-mm",
+        "20",
+        "--output",
+        hex.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let env = std::fs::read_to_string(&seen).expect("the build ran");
+    let calibration = std::fs::canonicalize(&calibration).unwrap();
+    assert!(
+        env.lines()
+            .next()
+            .is_some_and(|l| std::fs::canonicalize(l).ok() == Some(calibration.clone())),
+        "{env}"
+    );
+    assert!(env.contains("lever_mm = 20.0"), "{env}");
+    assert!(env.contains("admissible_radius_mm = 1.45"), "{env}");
+    assert_eq!(std::fs::read_to_string(&hex).unwrap(), ":00000001FF\n");
+    assert!(!bench.args_file().exists(), "--output loads nothing");
+    let said = stderr(&out);
+    assert!(said.contains("calibration id f015e2b9"), "{said}");
+    assert!(said.contains("nothing loaded"), "{said}");
+}
+
+#[test]
+fn settings_the_device_would_refuse_are_not_built() {
+    let bench = Bench::new();
+    let out = bench.flash(&["--lever-mm", "-1", "--output", "/tmp/never.hex"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("lever must be"), "{}", stderr(&out));
+}
