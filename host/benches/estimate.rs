@@ -14,6 +14,7 @@ use std::{
     time::Duration,
 };
 
+use estimator_core::Settings;
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use otosense::cmd::estimate::{Zero, run};
 
@@ -70,7 +71,7 @@ fn estimate(c: &mut Criterion) {
     }
     let calibration = sample("calibration.toml");
     let output = dir.join("otosense-estimates.csv");
-    let summary = run(&calibration, &trial, &output, None, Zero::Off).expect("estimate runs");
+    let summary = run(&calibration, &trial, &output, &Settings::default(), Zero::Off).expect("estimate runs");
     assert_eq!(summary.rows, ROWS as u64);
 
     let mut group = c.benchmark_group("estimate");
@@ -81,7 +82,7 @@ fn estimate(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(8));
     group.bench_function("csv_1m_rows", |b| {
-        b.iter(|| run(&calibration, &trial, &output, None, Zero::Off).expect("estimate runs"))
+        b.iter(|| run(&calibration, &trial, &output, &Settings::default(), Zero::Off).expect("estimate runs"))
     });
     group.finish();
 }
