@@ -29,7 +29,8 @@ struct Cli {
 enum Command {
     /// Fit a calibration from free-inflation and loading recordings.
     Calibrate {
-        /// Free inflation: t_s, actuator, volume_ul, pressure_kpa.
+        /// Free inflation: t_s, actuator, volume_ul, pressure_kpa; or a
+        /// `monitor --log` recording of the sweeps (v1_ul.., p1_kpa..).
         #[arg(long, value_name = "FILE")]
         inflation: PathBuf,
         /// Loading: t_s, actuator, volume_ul, pressure_kpa, force_mn, compression_mm.

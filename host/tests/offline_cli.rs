@@ -254,6 +254,37 @@ fn calibrate_refuses_bad_characterisation() {
 }
 
 #[test]
+fn calibrate_names_the_place_of_a_bad_cell_in_a_monitor_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let calibrate = |inflation: &Path| {
+        otosense(&[
+            "calibrate",
+            "--inflation",
+            inflation.to_str().unwrap(),
+            "--loading",
+            &sample("loading.csv.gz"),
+            "-o",
+            dir.path().join("c.toml").to_str().unwrap(),
+        ])
+    };
+    let recording = write(
+        dir.path(),
+        "sweep.csv",
+        b"seq,t_s,v1_ul,p1_kpa,status\n0,0.0,0,101.2,ok\n1,0.005,1,10l.3,ok\n",
+    );
+    let out = calibrate(&recording);
+    assert_eq!(out.status.code(), Some(3));
+    assert!(
+        error_line(&out).contains("sweep.csv:3:4: malformed number '10l.3' in column 'p1_kpa'"),
+        "{out:?}"
+    );
+    let neither = write(dir.path(), "neither.csv", b"t_s,volume_ul\n0,0\n");
+    let out = calibrate(&neither);
+    assert_eq!(out.status.code(), Some(3));
+    assert!(error_line(&out).contains("neither.csv:1: neither an 'actuator' column"));
+}
+
+#[test]
 fn evaluate_prints_the_contract_json() {
     let dir = tempfile::tempdir().unwrap();
     let trial = sample("trans_2.csv.gz");

@@ -6,7 +6,7 @@ use std::{collections::BTreeMap, path::Path, time::Instant};
 use estimator_core::{
     Calibration, Estimator, MAX_ACTUATORS,
     calibration::{CALIBRATION_VERSION, MPRLS0025PA_RANGE_KPA},
-    fit::{FitReport, InflationSample, LoadingSample, fit_actuator},
+    fit::{FitReport, LoadingSample, fit_actuator},
     geometry::{PAPER_PHI_DEG, PAPER_Z_MM},
 };
 use serde::Deserialize;
@@ -17,6 +17,8 @@ use crate::{
     progress::Progress,
     table::Table,
 };
+
+mod inflation;
 
 /// A robot's geometry file: `phi_deg = [...]`, `z_mm = [...]`.
 #[derive(Debug, Deserialize)]
@@ -104,12 +106,7 @@ pub fn run(
     let started = Instant::now();
     let inflation_table = Table::read(inflation)?;
     let loading_table = Table::read(loading)?;
-    let sweeps = by_actuator(&inflation_table, &["volume_ul", "pressure_kpa"], |v| {
-        InflationSample {
-            volume_ul: v[0],
-            pressure_kpa: v[1],
-        }
-    })?;
+    let sweeps = inflation::samples(&inflation_table)?;
     let loads = by_actuator(
         &loading_table,
         &["volume_ul", "pressure_kpa", "force_mn", "compression_mm"],
