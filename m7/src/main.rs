@@ -18,9 +18,9 @@ use core::hint::black_box;
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
-use estimator_core::{Calibration, Estimator, Settings};
-use heapless::Vec;
-use protocol::MAX_DEVICE_FRAME_LEN;
+use estimator_core::{Calibration, Estimate, Estimator, Reading, Settings};
+use heapless::{String, Vec};
+use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
 use serde::de::DeserializeOwned;
 
 use crate::{
@@ -91,42 +91,82 @@ fn each<T: DeserializeOwned>(
     })
 }
 
+/// The whole check, step by step; whether everything matched the host.
 fn run() -> Result<bool, &'static str> {
     let peripherals = cortex_m::Peripherals::take().ok_or("peripherals taken")?;
     let mut counter = Counter::new(peripherals.SYST);
-    let mut failures = 0u32;
+    let (estimators, validation_failures) = check_validations()?;
+    let sample = estimators.first().ok_or("no calibrations")?;
+    let steps = check_steps(&estimators, &mut counter)?;
+    check_counter(&mut counter)?;
+    report_step_costs(&steps);
+    let upload_failures =
+        measure_operations(&mut counter, sample.calibration(), steps.typical_frame)?;
+    let failures = validation_failures + steps.failures + upload_failures;
+    say!("done {failures}");
+    Ok(failures == 0)
+}
 
-    // Validation, and the estimators of the step vectors.
-    let mut estimators: Vec<Estimator<f32>, ESTIMATORS> = Vec::new();
-    let (mut validations, mut validation_failures) = (0u32, 0u32);
+/// Validates every calibration vector and compares with the host's
+/// validation; the first [`ESTIMATORS`] become the step vectors' estimators.
+/// Returns those and the count of mismatches.
+fn check_validations() -> Result<(Vec<Estimator<f32>, ESTIMATORS>, u32), &'static str> {
+    let mut estimators = Vec::new();
+    let (mut validations, mut failures) = (0u32, 0u32);
     for vector in each::<CalibrationVector>(CALIBRATIONS) {
         let vector = vector?;
         validations += 1;
-        let got = Validation::of(&vector.calibration.validate());
-        if got != vector.expected {
-            validation_failures += 1;
-            say!(
-                "mismatch validation {}: m7 {:?} host {:?}",
-                vector.label,
-                got,
-                vector.expected
-            );
-        }
+        failures += u32::from(!validation_matches(&vector));
         if !estimators.is_full() {
             let estimator =
                 Estimator::new(vector.calibration).map_err(|_| "step calibration refused")?;
             let _ = estimators.push(estimator);
         }
     }
-    say!("vectors validation {validations} mismatches {validation_failures}");
-    failures += validation_failures;
-    let sample = estimators.first().ok_or("no calibrations")?;
+    say!("vectors validation {validations} mismatches {failures}");
+    Ok((estimators, failures))
+}
 
-    // The step and the frame, on every vector.
+/// Whether validating `vector`'s calibration here gives the host's result;
+/// prints the difference if not.
+fn validation_matches(vector: &CalibrationVector) -> bool {
+    let got = Validation::of(&vector.calibration.validate());
+    let same = got == vector.expected;
+    if !same {
+        say!(
+            "mismatch validation {}: m7 {:?} host {:?}",
+            vector.label,
+            got,
+            vector.expected
+        );
+    }
+    same
+}
+
+/// What the step vectors gave: their mismatches, and the step's costs.
+struct Steps {
+    /// Vectors whose estimate or frame differs from the host's.
+    failures: u32,
+    /// Instructions of the first vector's step, the typical reading.
+    typical_insns: u32,
+    /// The typical reading's frame, for the encode count.
+    typical_frame: DeviceMessage,
+    /// Instructions of the costliest step, and its vector's label.
+    worst: (u32, String<{ vectors::LABEL_MAX }>),
+    /// Deepest stack of any step.
+    stack_bytes: usize,
+}
+
+/// Runs the step on every step vector, checks its estimate and its frame
+/// against the host's, and counts its instructions and stack.
+fn check_steps(
+    estimators: &[Estimator<f32>],
+    counter: &mut Counter,
+) -> Result<Steps, &'static str> {
     let mut tally = check::Tally::new();
     let (mut frames, mut frame_failures) = (0u32, 0u32);
-    let mut worst = (0u32, heapless::String::<{ vectors::LABEL_MAX }>::new());
-    let mut step_stack = 0usize;
+    let mut worst = (0u32, String::new());
+    let mut stack_bytes = 0usize;
     let mut typical = None;
     let mut buf = [0u8; MAX_DEVICE_FRAME_LEN];
     for (seq, vector) in each::<StepVector>(STEPS).enumerate() {
@@ -140,45 +180,15 @@ fn run() -> Result<bool, &'static str> {
         };
         let reading = vector.reading();
         let estimate = step::step(estimator, &settings, &reading);
-        if let Some(what) = tally.add(&Outcome::of(&estimate), &vector.host, &vector.reference)
-            && tally.failures <= SHOWN
-        {
-            say!(
-                "mismatch step {} {what}: m7 {:?} host {:?} ref {:?}",
-                vector.label,
-                Outcome::of(&estimate),
-                vector.host,
-                vector.reference
-            );
-        }
+        check_estimate(&mut tally, &vector, &estimate);
         let message = frame(seq as u32, &reading, &estimate, estimator.len());
         frames += 1;
-        let encoded = protocol::encode(&message, &mut buf).map_err(|_| "frame too long")?;
-        if encoded != vector.frame.as_slice() {
-            frame_failures += 1;
-            say!(
-                "mismatch frame {}: m7 {:02x?} host {:02x?}",
-                vector.label,
-                encoded,
-                vector.frame
-            );
-        }
-
-        let mut once = || {
-            black_box(step::step(
-                black_box(estimator),
-                black_box(&settings),
-                black_box(&reading),
-            ));
-        };
-        let insns = counter
-            .per_call(&mut once)
-            .map_err(|_| "step count overflowed")?;
+        frame_failures += u32::from(!frame_matches(&vector, &message, &mut buf)?);
+        let (insns, bytes) = measure_step(counter, estimator, settings, reading)?;
         if insns > worst.0 {
             worst = (insns, vector.label.clone());
         }
-        let bytes = stack::used(&mut once).map_err(|_| "stack window exceeded")?;
-        step_stack = step_stack.max(bytes);
+        stack_bytes = stack_bytes.max(bytes);
         if typical.is_none() {
             say!("typical {}", vector.label);
             typical = Some((insns, message));
@@ -186,16 +196,100 @@ fn run() -> Result<bool, &'static str> {
     }
     tally.report();
     say!("vectors frames {frames} mismatches {frame_failures}");
-    failures += tally.failures + frame_failures;
-    let (step_insns, message) = typical.ok_or("no step vectors")?;
+    let (typical_insns, typical_frame) = typical.ok_or("no step vectors")?;
+    Ok(Steps {
+        failures: tally.failures + frame_failures,
+        typical_insns,
+        typical_frame,
+        worst,
+        stack_bytes,
+    })
+}
 
-    // Instruction counts and stack of the other operations.
-    let check = icount::check(&mut counter).map_err(|_| "check count overflowed")?;
+/// Compares the M7's estimate with the host's and the f64 reference; prints
+/// the first [`SHOWN`] mismatches.
+fn check_estimate(tally: &mut check::Tally, vector: &StepVector, estimate: &Estimate<f32>) {
+    let m7 = Outcome::of(estimate);
+    if let Some(what) = tally.add(&m7, &vector.host, &vector.reference)
+        && tally.failures <= SHOWN
+    {
+        say!(
+            "mismatch step {} {what}: m7 {:?} host {:?} ref {:?}",
+            vector.label,
+            m7,
+            vector.host,
+            vector.reference
+        );
+    }
+}
+
+/// Whether `message` encodes to the host's frame of `vector`, byte for
+/// byte; prints both if not.
+fn frame_matches(
+    vector: &StepVector,
+    message: &DeviceMessage,
+    buf: &mut [u8],
+) -> Result<bool, &'static str> {
+    let encoded = protocol::encode(message, buf).map_err(|_| "frame too long")?;
+    let same = encoded == vector.frame.as_slice();
+    if !same {
+        say!(
+            "mismatch frame {}: m7 {:02x?} host {:02x?}",
+            vector.label,
+            encoded,
+            vector.frame
+        );
+    }
+    Ok(same)
+}
+
+/// Instructions and stack bytes of one step. `settings` and `reading` are
+/// the closure's own, so the counted call reaches them through one
+/// reference, not two: the count is the step's, not this harness's.
+fn measure_step(
+    counter: &mut Counter,
+    estimator: &Estimator<f32>,
+    settings: Settings<f32>,
+    reading: Reading<f32>,
+) -> Result<(u32, usize), &'static str> {
+    let mut once = || {
+        black_box(step::step(
+            black_box(estimator),
+            black_box(&settings),
+            black_box(&reading),
+        ));
+    };
+    let insns = counter
+        .per_call(&mut once)
+        .map_err(|_| "step count overflowed")?;
+    let bytes = stack::used(&mut once).map_err(|_| "stack window exceeded")?;
+    Ok((insns, bytes))
+}
+
+/// The counting method's own check: a body of known length counted.
+fn check_counter(counter: &mut Counter) -> Result<(), &'static str> {
+    let check = icount::check(counter).map_err(|_| "check count overflowed")?;
     say!("count method_check {check} {}", icount::CHECK_INSNS);
-    say!("count step_typical {step_insns}");
-    say!("count step_worst {} {}", worst.0, worst.1);
-    say!("stack step {step_stack}");
-    let calibration = sample.calibration();
+    Ok(())
+}
+
+/// The step's typical and worst instructions and its deepest stack.
+fn report_step_costs(steps: &Steps) {
+    say!("count step_typical {}", steps.typical_insns);
+    say!("count step_worst {} {}", steps.worst.0, steps.worst.1);
+    say!("stack step {}", steps.stack_bytes);
+}
+
+/// Instructions and stack of the other operations, on the sample
+/// calibration and the typical frame: validating, committing an upload
+/// (checked once first: returns 1 if it fails), encoding a frame.
+fn measure_operations(
+    counter: &mut Counter,
+    calibration: &Calibration<f32>,
+    message: DeviceMessage,
+) -> Result<u32, &'static str> {
+    let mut failures = 0;
+    let mut buf = [0u8; MAX_DEVICE_FRAME_LEN];
     let validate = &mut || {
         let _ = black_box(black_box(calibration).validate());
     };
@@ -203,10 +297,7 @@ fn run() -> Result<bool, &'static str> {
         let _ =
             black_box(protocol::encode(black_box(&message), black_box(&mut buf)).map(|f| f.len()));
     };
-    let insns = counter
-        .per_call(validate)
-        .map_err(|_| "validate count overflowed")?;
-    say!("count validate {insns}");
+    count(counter, "validate", validate, "validate count overflowed")?;
     // What committing an upload takes: decode the blob, validate, build.
     let upload = || {
         postcard::from_bytes::<Calibration<f32>>(black_box(BLOB)).map(|c| Estimator::new(c).is_ok())
@@ -218,24 +309,33 @@ fn run() -> Result<bool, &'static str> {
     let upload = &mut || {
         let _ = black_box(upload());
     };
-    let insns = counter
-        .per_call(upload)
-        .map_err(|_| "upload count overflowed")?;
-    say!("count upload {insns}");
-    let insns = counter
-        .per_call(encode)
-        .map_err(|_| "encode count overflowed")?;
-    say!("count encode {insns}");
-
-    let operations: [(&str, &mut dyn FnMut()); 3] = [
+    count(counter, "upload", upload, "upload count overflowed")?;
+    count(counter, "encode", encode, "encode count overflowed")?;
+    measure_stacks([
         ("encode", encode),
         ("validate", validate),
         ("upload", upload),
-    ];
+    ])?;
+    Ok(failures)
+}
+
+/// Prints `f`'s instructions per call as `count NAME N`.
+fn count(
+    counter: &mut Counter,
+    name: &str,
+    f: &mut dyn FnMut(),
+    overflowed: &'static str,
+) -> Result<(), &'static str> {
+    let insns = counter.per_call(f).map_err(|_| overflowed)?;
+    say!("count {name} {insns}");
+    Ok(())
+}
+
+/// Prints each operation's stack bytes as `stack NAME N`.
+fn measure_stacks(operations: [(&str, &mut dyn FnMut()); 3]) -> Result<(), &'static str> {
     for (name, f) in operations {
         let bytes = stack::used(f).map_err(|_| "stack window exceeded")?;
         say!("stack {name} {bytes}");
     }
-    say!("done {failures}");
-    Ok(failures == 0)
+    Ok(())
 }
