@@ -19,20 +19,9 @@ use vectors::{CalibrationVector, Outcome, StepVector, Validation, frame};
 
 type Result<T> = std::result::Result<T, Box<dyn Error>>;
 
-/// Trials the step vectors are drawn from, and how many rows of each.
-const TRIALS: [&str; 11] = [
-    "trans_1",
-    "trans_2",
-    "trans_3",
-    "trans_4",
-    "trans_5",
-    "trans_6",
-    "rot_1",
-    "rot_2",
-    "rot_3",
-    "contact_d1.0",
-    "drift_d1.0",
-];
+include!("../data/sample/trials.rs");
+
+/// Rows of each trial the step vectors take.
 const ROWS_PER_TRIAL: usize = 32;
 /// Actuators of the soft calibration whose stiffness falls past the range.
 const SOFT: usize = 3;
@@ -214,10 +203,26 @@ impl Case {
     }
 }
 
+/// The trials the step vectors are drawn from, in this order: every
+/// translation and rotation of the sample, then one contact depth (the
+/// others take the same paths through the step) and the drift trial, which
+/// repeats that depth with the sensors off their calibrated ambient.
+fn vector_trials() -> Result<Vec<&'static str>> {
+    let depth = DRIFT_TRIAL
+        .strip_prefix("drift_")
+        .ok_or("the drift trial is not named drift_<depth>")?;
+    let contact = TRIALS
+        .into_iter()
+        .find(|t| t.strip_prefix("contact_") == Some(depth))
+        .ok_or_else(|| format!("no contact trial at the depth of {DRIFT_TRIAL}"))?;
+    let moved = TRIALS.into_iter().filter(|t| !t.starts_with("contact_"));
+    Ok(moved.chain([contact, DRIFT_TRIAL]).collect())
+}
+
 /// Evenly spaced rows of each trial, as the host parses them (f64, then f32).
 fn trial_rows(sample: &Path) -> Result<Vec<(std::string::String, Reading<f32>)>> {
     let mut rows = Vec::new();
-    for name in TRIALS {
+    for name in vector_trials()? {
         let path = sample.join(format!("{name}.csv.gz"));
         println!("cargo:rerun-if-changed={}", path.display());
         let mut text = std::string::String::new();

@@ -12,22 +12,7 @@ pub fn sample(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// The sample trials: contact, translation, rotation.
-pub const TRIALS: [&str; 13] = [
-    "contact_d0.5",
-    "contact_d1.0",
-    "contact_d1.5",
-    "contact_d2.0",
-    "trans_1",
-    "trans_2",
-    "trans_3",
-    "trans_4",
-    "trans_5",
-    "trans_6",
-    "rot_1",
-    "rot_2",
-    "rot_3",
-];
+include!("../../data/sample/trials.rs");
 
 /// Estimates `trial` with `calibration` into `dir` and evaluates it against
 /// its own reference columns.
