@@ -8,7 +8,7 @@ use std::path::Path;
 use estimator_core::Calibration;
 use otosense::{
     cmd::{calibrate, estimate::Zero, evaluate::Evaluation},
-    monitor::csv_log::CsvLog,
+    record::csv_log::CsvLog,
     table::Table,
 };
 use protocol::{Decoder, DeviceMessage, HostMessage, MAX_DEVICE_FRAME_LEN};

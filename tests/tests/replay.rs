@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use estimator_core::Settings;
 use otosense::{
     cmd::estimate::{self, Zero},
-    monitor::csv_log::CsvLog,
+    record::csv_log::CsvLog,
 };
 use protocol::{Decoder, DeviceMessage, EstimateFrame, HostMessage};
 use system_tests::sample;

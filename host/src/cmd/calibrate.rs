@@ -12,7 +12,7 @@ use estimator_core::{
 use serde::Deserialize;
 
 use crate::{
-    calfile,
+    calibration_file,
     error::{Error, Result},
     progress::Progress,
     table::Table,
@@ -158,7 +158,7 @@ pub fn run(
         let message = format!("actuator {extra} has loading but no free-inflation samples");
         return Err(Error::input(loading, None, None, message));
     }
-    calfile::assign_id(&mut calibration);
+    calibration_file::assign_id(&mut calibration);
     Estimator::new(calibration.clone()).map_err(|e| {
         Error::input(
             inflation,
@@ -167,7 +167,7 @@ pub fn run(
             format!("the fitted calibration is invalid: {e}"),
         )
     })?;
-    calfile::write(output, &calibration)?;
+    calibration_file::write(output, &calibration)?;
     let floors: Vec<String> = calibration
         .actuators
         .iter()

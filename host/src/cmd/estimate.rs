@@ -23,7 +23,7 @@ use protocol::{
 use rayon::prelude::*;
 
 use crate::{
-    calfile,
+    calibration_file,
     error::{Error, Result},
     estimates,
     progress::Progress,
@@ -214,7 +214,7 @@ pub fn run(
 
 /// The calibration as the device uses it (in `f32`).
 fn load_estimator(calibration: &Path) -> Result<Estimator<f32>> {
-    let reference = calfile::read(calibration)?;
+    let reference = calibration_file::read(calibration)?;
     Estimator::<f32>::new(reference.calibration().cast()).map_err(|e| {
         Error::input(
             calibration,

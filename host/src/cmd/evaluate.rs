@@ -7,7 +7,7 @@ use nalgebra::Vector4;
 use serde::Serialize;
 
 use crate::{
-    calfile,
+    calibration_file,
     error::{Error, Result},
     table::Table,
 };
@@ -249,7 +249,7 @@ pub fn run(
 ) -> Result<()> {
     let started = std::time::Instant::now();
     let geometry = match calibration {
-        Some(path) => calfile::read(path)?.geometry().clone(),
+        Some(path) => calibration_file::read(path)?.geometry().clone(),
         None => Geometry::paper(),
     };
     let e = evaluate(

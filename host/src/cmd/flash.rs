@@ -19,7 +19,7 @@ use estimator_core::Settings;
 use crate::{
     cmd::upload,
     error::{Error, Result},
-    monitor::display::tell,
+    screen::display::tell,
 };
 
 /// The calibration compiled in when none is given (the firmware's build

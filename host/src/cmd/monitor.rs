@@ -1,6 +1,6 @@
 //! `otosense monitor`: read the device's stream, show it, record it, and
 //! keep going through unplugs, garbage and Ctrl-C. Everything that can be
-//! is in [`crate::monitor`]; this is the loop that ties the port, the
+//! is in [`crate::link`], [`crate::screen`] and [`crate::record`]; this is the loop that ties the port, the
 //! terminal, the files and the clock together.
 
 use std::{
@@ -23,15 +23,16 @@ use serialport::SerialPort;
 use crate::{
     cmd::upload,
     error::{Error, Result},
-    monitor::{
+    link::{
         Session,
-        csv_log::CsvLog,
+        port::{self as link, Target},
+        state::Connection,
+    },
+    record::{csv_log::CsvLog, mcap_log::McapLog},
+    screen::{
         dashboard::{self, View},
         display::{printable, tell},
         headless,
-        link::{self, Target},
-        mcap_log::McapLog,
-        state::Connection,
     },
 };
 

@@ -7,7 +7,7 @@ use std::{io::Write, time::Instant};
 
 use protocol::{DeviceMessage, HostMessage};
 
-use crate::{error::Result, monitor::exchange::Exchange};
+use crate::{error::Result, link::exchange::Exchange};
 
 /// Runs `pumps rereference` and waits for the device's word.
 pub fn rereference(port: Option<&str>, baud: u32) -> Result<()> {

@@ -10,7 +10,8 @@ use protocol::{DeviceMessage, HostMessage, Settings};
 
 use crate::{
     error::{Error, Result},
-    monitor::{display::printable, exchange::Exchange},
+    link::exchange::Exchange,
+    screen::display::printable,
 };
 
 /// Runs `settings`: sends `settings` and waits for the verdict.

@@ -18,7 +18,7 @@ use estimator_core::{Calibration, Settings};
 use virtual_rig::{Rig, Script};
 
 use crate::{
-    calfile,
+    calibration_file,
     error::{Error, Result},
     pty::PtyPort,
 };
@@ -178,7 +178,7 @@ pub struct SimOptions {
 /// Loads the calibration the rig simulates (the robot's truth and the
 /// device's default calibration both).
 pub fn load(calibration: &Path) -> Result<Calibration<f64>> {
-    Ok(calfile::read(calibration)?.calibration().clone())
+    Ok(calibration_file::read(calibration)?.calibration().clone())
 }
 
 /// Runs the rig on `pty` until `stop` is set or the duration ends; returns

@@ -8,15 +8,16 @@ use std::{io::Write, path::Path, time::Instant};
 use protocol::{DeviceMessage, RefuseReason, UploadError, UploadMessages, upload_messages};
 
 use crate::{
-    calfile,
+    calibration_file,
     error::{Error, Result},
-    monitor::{display::printable, exchange::Exchange},
+    link::exchange::Exchange,
+    screen::display::printable,
 };
 
 /// The calibration at `path` as the device receives it: the postcard bytes
 /// of its `f32` form, and its id.
 pub fn blob(path: &Path) -> Result<(Vec<u8>, u32)> {
-    let single = calfile::read(path)?.calibration().cast::<f32>();
+    let single = calibration_file::read(path)?.calibration().cast::<f32>();
     single.validate().map_err(|e| {
         Error::input(
             path,

@@ -7,10 +7,9 @@ use std::{
     time::{Duration, Instant},
 };
 
-use otosense::monitor::{
-    Session,
-    dashboard::{View, render},
-    state::Connection,
+use otosense::{
+    link::{Session, state::Connection},
+    screen::dashboard::{View, render},
 };
 use protocol::{DeviceMessage, LogLevel, heapless};
 use ratatui::{Terminal, backend::TestBackend, buffer::Buffer, style::Color};

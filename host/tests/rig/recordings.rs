@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use otosense::{
     estimates::{header_columns, push_row},
-    monitor::{csv_log::CsvLog, mcap_log::McapLog},
+    record::{csv_log::CsvLog, mcap_log::McapLog},
 };
 use protocol::{DeviceMessage, LogLevel, heapless};
 

@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use otosense::monitor::{Session, state::Connection};
+use otosense::link::{Session, state::Connection};
 use protocol::DeviceMessage;
 
 use crate::fake::{estimate, estimates, frame, hello};
@@ -156,7 +156,7 @@ fn faults_and_log_lines_are_kept() {
     let word = session.state.status_word();
     assert_eq!(word, 1 | (1 << 16) | (1 << 20));
     assert_eq!(
-        otosense::monitor::display::status_text(word),
+        otosense::screen::display::status_text(word),
         "sensor_fault;sensor_missing;pump_stale"
     );
     // A terminal must never see the device's escape sequences.

@@ -3,7 +3,7 @@
 use std::{path::PathBuf, process::Output, thread, time::Duration};
 
 use estimator_core::Calibration;
-use otosense::monitor::exchange::Exchange;
+use otosense::link::exchange::Exchange;
 use protocol::{DeviceMessage, RefuseReason, heapless};
 
 use crate::{
@@ -34,7 +34,7 @@ fn the_device_gets_the_calibration_in_single_precision() {
         Seen::Host(_) => None,
     });
     let received: Calibration<f32> = postcard::from_bytes(&blob).expect("blob decodes");
-    let file = otosense::calfile::read(&sample_calibration()).expect("sample reads");
+    let file = otosense::calibration_file::read(&sample_calibration()).expect("sample reads");
     assert_eq!(received, file.calibration().cast::<f32>());
     let stdout = String::from_utf8_lossy(&out.stdout);
     let line = format!(
@@ -70,7 +70,7 @@ fn a_refusal_is_reported_with_its_reason() {
 
 #[test]
 fn an_ack_for_another_calibration_is_an_error() {
-    let id = otosense::calfile::read(&sample_calibration())
+    let id = otosense::calibration_file::read(&sample_calibration())
         .expect("sample reads")
         .calibration()
         .id;

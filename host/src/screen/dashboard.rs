@@ -23,10 +23,8 @@ use ratatui::{
     },
 };
 
-use super::{
-    display::{num, status_text},
-    state::{Connection, MonitorState},
-};
+use super::display::{num, status_text};
+use crate::link::state::{Connection, MonitorState};
 
 /// Force at which an actuator's bar is full, unless a force is larger.
 const BAR_FULL_MN: f32 = 500.0;

@@ -14,7 +14,7 @@ use std::{
 use protocol::{Decoder, DeviceMessage, HostMessage, MAX_DEVICE_FRAME_LEN};
 use serialport::SerialPort;
 
-use super::link::{self, Target};
+use super::port::{self as link, Target};
 use crate::error::{Error, Result};
 
 /// How long the device has to answer a hello, or to judge a request.

@@ -2,10 +2,8 @@
 
 use std::time::{Duration, Instant};
 
-use super::{
-    display::{num, status_text},
-    state::{Connection, MonitorState},
-};
+use super::display::{num, status_text};
+use crate::link::state::{Connection, MonitorState};
 
 /// The line for `state` at `now`, `elapsed` after the start.
 pub fn status_line(state: &MonitorState, now: Instant, elapsed: Duration) -> String {
@@ -28,9 +26,10 @@ pub fn status_line(state: &MonitorState, now: Instant, elapsed: Duration) -> Str
             );
         }
         None => {
-            let why = match &state.connection {
-                Some(Connection::Disconnected(_)) => "disconnected",
-                _ => "no data",
+            let why = match (&state.connection, state.unverified()) {
+                (Some(Connection::Disconnected(_)), _) => "disconnected".to_string(),
+                (_, Some(why)) => format!("not known safe: {why}"),
+                _ => "no data".to_string(),
             };
             line += &format!(" · {why}");
         }

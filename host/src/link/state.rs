@@ -13,7 +13,7 @@ use protocol::{
     CalibrationSource, DecoderStats, DeviceMessage, DeviceState, EstimateFrame, LogLevel,
 };
 
-use super::display::printable;
+use crate::screen::display::printable;
 
 /// Tip positions kept for the dashboard's trail.
 const TRAIL_LEN: usize = 200;
