@@ -44,17 +44,24 @@ const HEADER: &str =
 const ROW: &str = "0.00,600,600,600,600,600,600,140,140,145,142,145,146\n";
 
 fn estimate(dir: &Path, trial: &Path) -> (Output, PathBuf) {
+    estimate_with(dir, trial, &[])
+}
+
+/// `estimate` of `trial` into `dir`, with `flags`.
+fn estimate_with(dir: &Path, trial: &Path, flags: &[&str]) -> (Output, PathBuf) {
     let out = dir.join("est.csv");
-    let o = otosense(&[
+    let calibration = sample("calibration.toml");
+    let mut args = vec![
         "estimate",
         "--calibration",
-        &sample("calibration.toml"),
+        &calibration,
         "--input",
         trial.to_str().unwrap(),
         "-o",
         out.to_str().unwrap(),
-    ]);
-    (o, out)
+    ];
+    args.extend_from_slice(flags);
+    (otosense(&args), out)
 }
 
 fn bad_trial(content: &str, code: i32, expect: &str) {
@@ -380,18 +387,8 @@ fn rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
 #[test]
 fn the_lever_setting_reaches_every_rows_tip() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("est.csv");
-    let o = otosense(&[
-        "estimate",
-        "--calibration",
-        &sample("calibration.toml"),
-        "--input",
-        &sample("rot_1.csv.gz"),
-        "-o",
-        out.to_str().unwrap(),
-        "--lever-mm",
-        "20",
-    ]);
+    let trial = PathBuf::from(sample("rot_1.csv.gz"));
+    let (o, out) = estimate_with(dir.path(), &trial, &["--lever-mm", "20"]);
     assert!(o.status.success(), "{o:?}");
     let mut checked = 0;
     for row in rows(&out) {
@@ -424,18 +421,7 @@ fn settings_the_device_would_refuse_are_usage_errors() {
         ["--admissible-radius-mm", "0"],
         ["--clear-margin-mm", "2"],
     ] {
-        let out = dir.path().join("est.csv");
-        let o = otosense(&[
-            "estimate",
-            "--calibration",
-            &sample("calibration.toml"),
-            "--input",
-            trial.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            flags[0],
-            flags[1],
-        ]);
+        let (o, out) = estimate_with(dir.path(), &trial, &flags);
         assert_eq!(o.status.code(), Some(2), "{flags:?}: {o:?}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(
