@@ -15,6 +15,7 @@ use std::{
 };
 
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
+use estimator_core::Settings;
 use otosense::cmd::estimate::{Zero, run};
 
 const ROWS: usize = 1_000_000;
@@ -70,7 +71,8 @@ fn estimate(c: &mut Criterion) {
     }
     let calibration = sample("calibration.toml");
     let output = dir.join("otosense-estimates.csv");
-    let summary = run(&calibration, &trial, &output, None, Zero::Off).expect("estimate runs");
+    let settings = Settings::default();
+    let summary = run(&calibration, &trial, &output, &settings, Zero::Off).expect("estimate runs");
     assert_eq!(summary.rows, ROWS as u64);
 
     let mut group = c.benchmark_group("estimate");
@@ -81,7 +83,7 @@ fn estimate(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(8));
     group.bench_function("csv_1m_rows", |b| {
-        b.iter(|| run(&calibration, &trial, &output, None, Zero::Off).expect("estimate runs"))
+        b.iter(|| run(&calibration, &trial, &output, &settings, Zero::Off).expect("estimate runs"))
     });
     group.finish();
 }
