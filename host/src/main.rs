@@ -10,6 +10,7 @@ use otosense::{
     },
     error::Result,
     flags::{PortArgs, SettingsArgs},
+    monitor::mcap_log::McapEncoding,
 };
 
 /// Intrinsic force sensing for a fluid-driven soft robot: from actuator
@@ -187,9 +188,14 @@ struct WatchArgs {
     /// Record the estimates CSV (with seq and raw volumes and pressures; t_s = device time).
     #[arg(long, value_name = "FILE")]
     log: Option<PathBuf>,
-    /// Record every message in an MCAP file (Foxglove, ROS 2 tools).
+    /// Record every message in an MCAP file: a ROS 2 bag (`ros2 bag play`,
+    /// Foxglove, PlotJuggler; docs/ros2.md).
     #[arg(long, value_name = "FILE")]
     mcap: Option<PathBuf>,
+    /// The MCAP file's messages: ROS 2 messages of standard types (ros2), or
+    /// one JSON channel per message kind (json).
+    #[arg(long, value_enum, value_name = "ENCODING", default_value_t = McapEncoding::Ros2, requires = "mcap")]
+    mcap_encoding: McapEncoding,
     /// Print one status line a second instead of the dashboard.
     #[arg(long)]
     headless: bool,
@@ -204,6 +210,7 @@ impl WatchArgs {
             port: port.port,
             log: self.log,
             mcap: self.mcap,
+            mcap_encoding: self.mcap_encoding,
             headless: self.headless,
             duration: self.duration,
             baud: port.baud,

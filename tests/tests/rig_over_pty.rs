@@ -1,13 +1,14 @@
 //! The virtual rig and the monitor, as two processes over a real
 //! pseudo-terminal (issue 4): nothing sent is lost from the log, the
-//! estimates match the rig's ground truth, the MCAP file reads back, and
+//! estimates match the rig's ground truth, the MCAP file is a ROS 2 bag
+//! that ROS 2's own decoder reads and that agrees with the log, and
 //! Ctrl-C or a killed rig leave complete files, and a monitor never
 //! follows a pty's number to the next rig.
 
 use std::{
     collections::{BTreeMap, BTreeSet},
     io::{BufRead, BufReader, Read},
-    path::Path,
+    path::{Path, PathBuf},
     process::{Child, Command, Stdio},
     time::{Duration, Instant},
 };
@@ -227,22 +228,23 @@ fn every_frame_sent_is_logged_and_matches_the_truth() {
         num(&log[log.len() - 1], "p1_kpa") > 100.0 && num(&log[log.len() - 1], "v1_ul") > 100.0
     );
 
-    // The MCAP file reads back with one estimate message per logged row.
+    // The MCAP file reads back: ROS 2 messages, a wrench per logged row
+    // (their contents: the_recording_is_a_ros2_bag_that_agrees_with_the_log).
     let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
     let mut per_topic: BTreeMap<String, usize> = BTreeMap::new();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
-        assert_eq!(message.channel.message_encoding, "json");
+        assert_eq!(message.channel.message_encoding, "cdr");
         let schema = message.channel.schema.as_ref().expect("schema");
-        assert_eq!(schema.encoding, "jsonschema");
-        serde_json::from_slice::<serde_json::Value>(&message.data).expect("json message");
+        assert_eq!(schema.encoding, "ros2msg");
+        assert_eq!(&message.data[..4], [0, 1, 0, 0], "CDR little-endian");
         *per_topic.entry(message.channel.topic.clone()).or_default() += 1;
     }
-    let estimates = per_topic
-        .iter()
-        .find(|(t, _)| t.contains("estimate"))
-        .map(|(_, n)| *n);
-    assert_eq!(estimates, Some(log.len()), "{per_topic:?}");
+    assert_eq!(
+        per_topic.get("/otosense/wrench"),
+        Some(&log.len()),
+        "{per_topic:?}"
+    );
     let summary = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("summary section: the file was finished");
@@ -408,4 +410,93 @@ fn a_device_restart_is_warned_and_the_calibration_uploaded_again() {
         .filter(|w| num(&w[1], "seq") < num(&w[0], "seq"))
         .count();
     assert_eq!(restarts, 1);
+}
+
+/// The Python of the venv with MCAP's ROS 2 decoder, made once
+/// (tests/ros2/setup.sh) beside the build, as .ci/run does.
+fn ros2_python() -> PathBuf {
+    let venv = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .parent()
+        .expect("the target directory")
+        .join("ros2-venv");
+    let setup = Path::new(env!("CARGO_MANIFEST_DIR")).join("ros2/setup.sh");
+    let status = Command::new("bash")
+        .arg(&setup)
+        .arg(&venv)
+        .status()
+        .expect("bash runs");
+    assert!(
+        status.success(),
+        "{} could not make {venv:?}",
+        setup.display()
+    );
+    venv.join("bin/python")
+}
+
+#[test]
+fn the_recording_is_a_ros2_bag_that_agrees_with_the_log() {
+    let python = ros2_python();
+    let dir = tempfile::tempdir().unwrap();
+    // A fault and a device restart within the recording: diagnostics go to
+    // ERROR and back, and the stamps start a new offset without going back.
+    let (mut sim, port) = start_sim_with(
+        &dir.path().join("truth.csv"),
+        &[
+            "--fault",
+            "1.5:sensor3-missing:2.5",
+            "--fault",
+            "3.5:device-reset",
+        ],
+    );
+    let log = record_5_s(&mut sim, &port, dir.path());
+    let out = Command::new(&python)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("ros2/check_mcap.py"))
+        .arg(dir.path().join("run.mcap"))
+        .arg(dir.path().join("run.csv"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "check_mcap.py: {said}");
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).expect("a JSON summary");
+    println!("{summary:#}");
+
+    assert_eq!(summary["frames"], log.len());
+    assert_eq!(summary["boots"], 2, "the restart is in the recording");
+    let topics = summary["topics"].as_object().expect("topics");
+    let mut expected: BTreeSet<String> = ["wrench", "deflection", "tip", "tip_distance", "alarm"]
+        .iter()
+        .chain(&["diagnostics"])
+        .map(|t| format!("/otosense/{t}"))
+        .collect();
+    for quantity in ["volume", "pressure", "contact", "force"] {
+        expected.extend((1..=6).map(|i| format!("/otosense/{quantity}/actuator{i}")));
+    }
+    let got: BTreeSet<String> = topics
+        .keys()
+        .filter(|t| t.as_str() != "/otosense/log")
+        .cloned()
+        .collect();
+    assert_eq!(got, expected);
+    // Actuator 3's contact is unknown while its sensor is missing.
+    let contact3 = topics["/otosense/contact/actuator3"].as_u64().unwrap();
+    assert!(contact3 < log.len() as u64, "{contact3}");
+
+    let diagnostics = &summary["diagnostics"];
+    assert!(diagnostics["error"].as_u64().unwrap() >= 1, "{diagnostics}");
+    let errors = diagnostics["error_messages"].as_array().unwrap();
+    assert!(
+        errors
+            .iter()
+            .any(|m| m.as_str().unwrap().contains("sensor_missing")),
+        "{diagnostics}"
+    );
+    let last = &diagnostics["last"];
+    assert_eq!(last["calibration_id"], "f015e2b9");
+    assert_eq!(last["calibration_source"], "compiled_in");
+    assert_eq!(last["reset_cause"], "watchdog", "the restart's cause");
+    assert_eq!(last["lever_mm"], "12.5");
+    assert_eq!(last["admissible_radius_mm"], "1.45");
+    assert_eq!(last["firmware_version"], "0.1.0");
+    assert_eq!(last["n_actuators"], "6");
+    assert!(summary["values_compared"].as_u64().unwrap() > 100 * log.len() as u64);
 }

@@ -30,7 +30,7 @@ use crate::{
         display::{printable, tell},
         headless,
         link::{self, Target},
-        mcap_log::McapLog,
+        mcap_log::{McapEncoding, McapLog},
         state::Connection,
     },
 };
@@ -57,6 +57,8 @@ pub struct Options {
     pub log: Option<PathBuf>,
     /// The MCAP recording.
     pub mcap: Option<PathBuf>,
+    /// What its messages are.
+    pub mcap_encoding: McapEncoding,
     /// Status lines instead of the dashboard.
     pub headless: bool,
     /// Stop after this long.
@@ -132,7 +134,11 @@ struct Recorder {
 impl Recorder {
     fn open(options: &Options) -> Result<Self> {
         let csv = options.log.as_deref().map(CsvLog::create).transpose()?;
-        let mcap = options.mcap.as_deref().map(McapLog::create).transpose()?;
+        let mcap = options
+            .mcap
+            .as_deref()
+            .map(|path| McapLog::create(path, options.mcap_encoding))
+            .transpose()?;
         let names = [&options.log, &options.mcap]
             .into_iter()
             .flatten()

@@ -54,7 +54,8 @@ fn seqs(path: &Path) -> Vec<u32> {
         .collect()
 }
 
-fn estimate_count(path: &Path) -> usize {
+/// Messages on `topic` in the finished MCAP file at `path`.
+fn message_count(path: &Path, topic: &str) -> usize {
     let bytes = std::fs::read(path).expect("mcap");
     mcap::Summary::read(&bytes)
         .expect("mcap summary parses")
@@ -62,7 +63,7 @@ fn estimate_count(path: &Path) -> usize {
     mcap::MessageStream::new(&bytes)
         .expect("stream")
         .map(|m| m.expect("message"))
-        .filter(|m| m.channel.topic == "/otosense/estimate")
+        .filter(|m| m.channel.topic == topic)
         .count()
 }
 
@@ -98,7 +99,9 @@ fn every_frame_sent_is_logged_and_garbage_is_counted() {
         err.contains("firmware 0.1.0-test, calibration 0000004d, 6 actuators"),
         "{err}"
     );
-    assert_eq!(estimate_count(&mcap), 200);
+    // A ROS 2 bag by default: a wrench and an alarm per frame.
+    assert_eq!(message_count(&mcap, "/otosense/wrench"), 200);
+    assert_eq!(message_count(&mcap, "/otosense/alarm"), 200);
     let (header, rows) = read_csv(&csv);
     assert_eq!(cell(&header, &rows[199], "t_s"), "1.995000");
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -190,7 +193,15 @@ fn ctrl_c_flushes_and_finishes_the_files() {
     let (csv_s, mcap_s) = (csv.display().to_string(), mcap.display().to_string());
     let child = monitor(
         &device.path,
-        &["--headless", "--log", &csv_s, "--mcap", &mcap_s],
+        &[
+            "--headless",
+            "--log",
+            &csv_s,
+            "--mcap",
+            &mcap_s,
+            "--mcap-encoding",
+            "json",
+        ],
     );
     device.wait_for_stream_start();
     device.send(estimates(0..100));
@@ -200,7 +211,7 @@ fn ctrl_c_flushes_and_finishes_the_files() {
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     assert_eq!(seqs(&csv).len(), 100);
-    assert_eq!(estimate_count(&mcap), 100);
+    assert_eq!(message_count(&mcap, "/otosense/estimate"), 100);
     assert!(err.contains("monitor: 100 frames"), "{err}");
 }
 

@@ -2,11 +2,18 @@
 
 use std::collections::BTreeMap;
 
+use byteorder::LittleEndian;
 use otosense::{
     estimates::{header_columns, push_row},
-    monitor::{csv_log::CsvLog, mcap_log::McapLog},
+    monitor::{
+        csv_log::CsvLog,
+        mcap_log::{McapEncoding, McapLog},
+    },
 };
-use protocol::{DeviceMessage, LogLevel, heapless};
+use protocol::{
+    CalibrationSource, DeviceMessage, DeviceState, LogLevel, ResetCause, Settings, heapless,
+};
+use serde::Deserialize;
 
 use crate::{
     cell,
@@ -92,10 +99,10 @@ fn csv_header_follows_the_hello_before_any_frame() {
 }
 
 #[test]
-fn mcap_reads_back_with_a_schema_per_kind() {
+fn json_mcap_reads_back_with_a_schema_per_kind() {
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("run.mcap");
-    let mut mcap = McapLog::create(&path).expect("create");
+    let mut mcap = McapLog::create(&path, McapEncoding::Json).expect("create");
     let received = 1_700_000_000_000_000_000u64;
     let mut nan = estimate(2);
     nan.tip_mm = f32::NAN;
@@ -193,4 +200,247 @@ fn mcap_reads_back_with_a_schema_per_kind() {
         by_topic["/otosense/hello"][0]["firmware_version"],
         "0.1.0-test"
     );
+}
+
+// The ROS 2 types' fields in their order, to read the CDR back here (the
+// format's own decoder reads it in tests/ros2/check_mcap.py).
+#[derive(Deserialize)]
+struct Time {
+    sec: i32,
+    nanosec: u32,
+}
+#[derive(Deserialize)]
+struct Header {
+    stamp: Time,
+    frame_id: String,
+}
+#[derive(Deserialize)]
+struct Vector3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+#[derive(Deserialize)]
+struct WrenchStamped {
+    header: Header,
+    force: Vector3,
+    torque: Vector3,
+}
+#[derive(Deserialize)]
+struct KeyValue {
+    key: String,
+    value: String,
+}
+#[derive(Deserialize)]
+struct DiagnosticStatus {
+    level: u8,
+    name: String,
+    message: String,
+    _hardware_id: String,
+    values: Vec<KeyValue>,
+}
+#[derive(Deserialize)]
+struct DiagnosticArray {
+    _header: Header,
+    status: Vec<DiagnosticStatus>,
+}
+
+fn cdr<'a, T: Deserialize<'a>>(data: &'a [u8]) -> T {
+    assert_eq!(data[..4], [0, 1, 0, 0], "CDR, little-endian");
+    cdr_encoding::from_bytes::<T, LittleEndian>(&data[4..])
+        .expect("decodes")
+        .0
+}
+
+#[test]
+fn ros2_mcap_has_standard_types_si_units_and_device_time_on_the_host_clock() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("run.mcap");
+    let mut mcap = McapLog::create(&path, McapEncoding::Ros2).expect("create");
+    // Everything arrives in one burst, a second after the first frame.
+    let received = 1_700_000_000_000_000_000u64;
+    let state = DeviceState {
+        t_us: 0,
+        settings: Settings {
+            lever_mm: 20.0,
+            ..Settings::default()
+        },
+        calibration_id: 0x4d,
+        calibration_source: CalibrationSource::Uploaded,
+        reset_cause: ResetCause::PowerOn,
+    };
+    let mut unknown = estimate(2);
+    unknown.forces_mn[2] = f32::NAN;
+    unknown.status = 1;
+    let messages = [
+        hello(3),
+        DeviceMessage::State(state),
+        DeviceMessage::Estimate(estimate(0)),
+        DeviceMessage::Estimate(estimate(1)),
+        DeviceMessage::Estimate(unknown),
+        DeviceMessage::Fault {
+            t_us: 1_010_000,
+            raised: 1 << 18,
+            cleared: 0,
+            status: 1 << 18,
+        },
+        DeviceMessage::Log {
+            t_us: 1_010_000,
+            level: LogLevel::Warn,
+            text: heapless::String::try_from("sensor 3 slow").expect("short"),
+        },
+        DeviceMessage::Pong { nonce: 1 },
+        DeviceMessage::Estimate(estimate(3)),
+    ];
+    for m in &messages {
+        mcap.write(m, received).expect("write");
+    }
+    mcap.finish().expect("finish");
+
+    let bytes = std::fs::read(&path).expect("read");
+    let header = mcap::read::LinearReader::new(&bytes)
+        .expect("reader")
+        .find_map(|r| match r.expect("record") {
+            mcap::records::Record::Header(h) => Some(h),
+            _ => None,
+        })
+        .expect("a header");
+    assert_eq!(header.profile, "ros2");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary parses")
+        .expect("file is finished");
+    let types: BTreeMap<String, String> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let schema = c.schema.as_ref().expect("schema");
+            assert_eq!(c.message_encoding, "cdr");
+            assert_eq!(schema.encoding, "ros2msg");
+            assert_eq!(c.metadata["offered_qos_profiles"], "");
+            (c.topic.clone(), schema.name.clone())
+        })
+        .collect();
+    let ty = |t: &str| types[t].as_str();
+    assert_eq!(ty("/otosense/wrench"), "geometry_msgs/msg/WrenchStamped");
+    assert_eq!(ty("/otosense/deflection"), "geometry_msgs/msg/PoseStamped");
+    assert_eq!(ty("/otosense/tip"), "geometry_msgs/msg/PointStamped");
+    assert_eq!(ty("/otosense/tip_distance"), "std_msgs/msg/Float64");
+    assert_eq!(ty("/otosense/alarm"), "std_msgs/msg/Bool");
+    assert_eq!(
+        ty("/otosense/diagnostics"),
+        "diagnostic_msgs/msg/DiagnosticArray"
+    );
+    assert_eq!(ty("/otosense/log"), "rcl_interfaces/msg/Log");
+    assert_eq!(ty("/otosense/volume/actuator6"), "std_msgs/msg/Float64");
+    assert_eq!(
+        ty("/otosense/pressure/actuator1"),
+        "sensor_msgs/msg/FluidPressure"
+    );
+    assert_eq!(ty("/otosense/contact/actuator3"), "std_msgs/msg/Bool");
+    assert_eq!(ty("/otosense/force/actuator2"), "std_msgs/msg/Float64");
+    assert_eq!(types.len(), 7 + 4 * 6);
+
+    let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).expect("stream") {
+        let m = message.expect("message");
+        assert_eq!(m.log_time, m.publish_time);
+        by_topic
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, m.data.into_owned()));
+    }
+    // Device time on the host's clock: the first frame's receive time,
+    // then spaced as the device took them (5 ms).
+    let wrenches = &by_topic["/otosense/wrench"];
+    assert_eq!(wrenches.len(), 4);
+    for (seq, (stamp, data)) in wrenches.iter().enumerate() {
+        assert_eq!(*stamp, received + seq as u64 * 5_000_000);
+        let w: WrenchStamped = cdr(data);
+        let ns = u64::try_from(w.header.stamp.sec).unwrap() * 1_000_000_000
+            + u64::from(w.header.stamp.nanosec);
+        assert_eq!(ns, *stamp, "the header's stamp is the record's");
+        assert_eq!(w.header.frame_id, "otosense_robot");
+        let s = seq as f64;
+        assert_eq!(
+            (w.force.x, w.force.y, w.force.z),
+            (1.5 * s / 1000.0, -2.0 * s / 1000.0, 0.0)
+        );
+        assert_eq!(
+            (w.torque.x, w.torque.y, w.torque.z),
+            (0.25 / 1000.0, -0.125 / 1000.0, 0.0)
+        );
+    }
+    let float = |topic: &str, i: usize| cdr::<f64>(&by_topic[topic][i].1);
+    assert_eq!(
+        float("/otosense/volume/actuator1", 1),
+        f64::from(410.5f32) / 1e9
+    );
+    assert_eq!(float("/otosense/force/actuator2", 1), 41.0 / 1000.0);
+    assert!(float("/otosense/force/actuator3", 2).is_nan());
+    assert!((float("/otosense/tip_distance", 1) - 0.02e-3).abs() < 1e-12);
+    let tip: (Header, Vector3) = cdr(&by_topic["/otosense/tip"][1].1);
+    assert_eq!(tip.1.z, 0.02, "at the device's lever, 20 mm");
+    assert!((tip.1.x.hypot(tip.1.y) - 0.02e-3).abs() < 1e-12);
+    let pressure: (Header, f64, f64) = cdr(&by_topic["/otosense/pressure/actuator6"][1].1);
+    assert_eq!(pressure.0.frame_id, "otosense_actuator6");
+    assert_eq!(pressure.1, f64::from(104.26f32) * 1000.0);
+    let alarms: Vec<bool> = by_topic["/otosense/alarm"]
+        .iter()
+        .map(|(_, d)| cdr(d))
+        .collect();
+    assert_eq!(alarms, [false, false, false, false]);
+    // Contact is unknown where the force is: no message.
+    assert_eq!(by_topic["/otosense/contact/actuator3"].len(), 3);
+    assert_eq!(by_topic["/otosense/contact/actuator1"].len(), 4);
+
+    // Diagnostics: on the hello, the state, the first frame, and each change
+    // of the status word, frame or fault event.
+    let diagnostics: Vec<DiagnosticStatus> = by_topic["/otosense/diagnostics"]
+        .iter()
+        .map(|(_, d)| {
+            let mut array: DiagnosticArray = cdr(d);
+            assert_eq!(array.status.len(), 1);
+            array.status.remove(0)
+        })
+        .collect();
+    let said: Vec<(u8, &str)> = diagnostics
+        .iter()
+        .map(|d| (d.level, d.message.as_str()))
+        .collect();
+    assert_eq!(
+        said,
+        [
+            (0, "ok"),
+            (0, "ok"),
+            (0, "ok"),
+            (2, "sensor_fault"),
+            (2, "sensor_timeout"),
+            (0, "ok")
+        ]
+    );
+    assert_eq!(diagnostics[0].name, "otosense: device");
+    let values = |d: &DiagnosticStatus| -> BTreeMap<String, String> {
+        d.values
+            .iter()
+            .map(|kv| (kv.key.clone(), kv.value.clone()))
+            .collect()
+    };
+    let first = values(&diagnostics[0]);
+    assert_eq!(first["firmware_version"], "0.1.0-test");
+    assert_eq!(first["calibration_id"], "0000004d");
+    assert!(
+        !first.contains_key("lever_mm"),
+        "no settings before the state"
+    );
+    let last = values(&diagnostics[5]);
+    assert_eq!(last["calibration_source"], "uploaded");
+    assert_eq!(last["reset_cause"], "power_on");
+    assert_eq!(last["lever_mm"], "20");
+    assert_eq!(last["contact_threshold_mn"], "noise floor");
+    assert_eq!(last["status_source"], "frame 3");
+    assert_eq!(values(&diagnostics[4])["status_source"], "fault event");
+    assert_eq!(values(&diagnostics[4])["status_word"], "0x00040000");
+
+    let log: (Time, u8, String, String) = cdr(&by_topic["/otosense/log"][0].1);
+    assert_eq!((log.1, log.3.as_str()), (30, "sensor 3 slow"));
 }
