@@ -28,7 +28,10 @@ use crate::{
         port::{self as link, Target},
         state::Connection,
     },
-    record::{csv_log::CsvLog, mcap_log::McapLog},
+    record::{
+        csv_log::CsvLog,
+        mcap_log::{McapEncoding, McapLog},
+    },
     screen::{
         dashboard::{self, View},
         display::{printable, tell},
@@ -58,6 +61,8 @@ pub struct Options {
     pub log: Option<PathBuf>,
     /// The MCAP recording.
     pub mcap: Option<PathBuf>,
+    /// What its messages are.
+    pub mcap_encoding: McapEncoding,
     /// Status lines instead of the dashboard.
     pub headless: bool,
     /// Stop after this long.
@@ -133,7 +138,11 @@ struct Recorder {
 impl Recorder {
     fn open(options: &Options) -> Result<Self> {
         let csv = options.log.as_deref().map(CsvLog::create).transpose()?;
-        let mcap = options.mcap.as_deref().map(McapLog::create).transpose()?;
+        let mcap = options
+            .mcap
+            .as_deref()
+            .map(|path| McapLog::create(path, options.mcap_encoding))
+            .transpose()?;
         let names = [&options.log, &options.mcap]
             .into_iter()
             .flatten()
