@@ -14,8 +14,8 @@ use std::{
     time::Duration,
 };
 
-use estimator_core::Settings;
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
+use estimator_core::Settings;
 use otosense::cmd::estimate::{Zero, run};
 
 const ROWS: usize = 1_000_000;
@@ -71,7 +71,14 @@ fn estimate(c: &mut Criterion) {
     }
     let calibration = sample("calibration.toml");
     let output = dir.join("otosense-estimates.csv");
-    let summary = run(&calibration, &trial, &output, &Settings::default(), Zero::Off).expect("estimate runs");
+    let summary = run(
+        &calibration,
+        &trial,
+        &output,
+        &Settings::default(),
+        Zero::Off,
+    )
+    .expect("estimate runs");
     assert_eq!(summary.rows, ROWS as u64);
 
     let mut group = c.benchmark_group("estimate");
@@ -82,7 +89,16 @@ fn estimate(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(8));
     group.bench_function("csv_1m_rows", |b| {
-        b.iter(|| run(&calibration, &trial, &output, &Settings::default(), Zero::Off).expect("estimate runs"))
+        b.iter(|| {
+            run(
+                &calibration,
+                &trial,
+                &output,
+                &Settings::default(),
+                Zero::Off,
+            )
+            .expect("estimate runs")
+        })
     });
     group.finish();
 }

@@ -7,6 +7,7 @@ pub mod cmd;
 pub mod error;
 pub mod estimates;
 pub mod flags;
+pub mod input;
 pub mod monitor;
 pub mod progress;
 pub mod pty;

@@ -19,6 +19,13 @@ impl Progress {
         Self(Some(bar))
     }
 
+    /// This many steps done in all.
+    pub fn set(&self, done: u64) {
+        if let Some(bar) = &self.0 {
+            bar.set_position(done);
+        }
+    }
+
     /// One step done.
     pub fn inc(&self) {
         if let Some(bar) = &self.0 {

@@ -1,12 +1,17 @@
 //! Reading the contract's CSV files (docs/interfaces.md "Files"): one header line,
 //! columns found by name, numbers parsed with their place named on error.
+//! Cells are cut at commas: the contract's cells are plain numbers and
+//! names, with nothing to quote.
 
 use std::path::{Path, PathBuf};
 
 use estimator_core::tip_mm;
 use nalgebra::Vector4;
 
-use crate::error::{Error, Result};
+use crate::{
+    error::{Error, Result},
+    input::{Input, MAX_CELL_BYTES, MAX_COLUMNS},
+};
 
 /// A CSV header: column names in file order.
 #[derive(Debug, Clone)]
@@ -42,17 +47,23 @@ impl Header {
                 "not a CSV file: binary data",
             ));
         }
-        let mut reader = csv::ReaderBuilder::new()
-            .has_headers(false)
-            .from_reader(text.as_bytes());
-        let mut record = csv::StringRecord::new();
-        match reader.read_record(&mut record) {
-            Ok(true) => {}
-            _ => return Err(Error::input(path, Some(1), None, "not a CSV header")),
+        let names: Vec<String> = text.split(',').map(|s| s.trim().to_string()).collect();
+        if names.len() > MAX_COLUMNS {
+            let message = format!("more than {MAX_COLUMNS} columns");
+            return Err(Error::input(
+                path,
+                Some(1),
+                Some(MAX_COLUMNS as u64 + 1),
+                message,
+            ));
+        }
+        if let Some(i) = names.iter().position(|n| n.len() > MAX_CELL_BYTES) {
+            let message = format!("a column name longer than {MAX_CELL_BYTES} bytes");
+            return Err(Error::input(path, Some(1), Some(i as u64 + 1), message));
         }
         Ok(Self {
             path: path.to_path_buf(),
-            names: record.iter().map(|s| s.trim().to_string()).collect(),
+            names,
         })
     }
 
@@ -128,40 +139,59 @@ pub fn malformed(path: &Path, line: u64, field: usize, header: &Header, bytes: &
     )
 }
 
-/// A whole small CSV file (characterisation, reference, estimates) in memory.
+/// Most bytes of rows a [`Table`] holds: calibrate, evaluate and plot keep
+/// the whole file. The sample characterisations are under 1 MiB; this is
+/// about 20 minutes of a monitor log at 200 Hz, 1.5 times as much memory.
+/// A longer trial is estimated as a stream by `estimate`, which has no
+/// such bound.
+pub const MAX_TABLE_BYTES: usize = 64 << 20;
+
+/// Bytes read at a time.
+const BLOCK_BYTES: usize = 1 << 20;
+
+/// A whole CSV file (characterisation, reference, estimates) in memory,
+/// its cells' text end to end.
 #[derive(Debug)]
 pub struct Table {
     /// Where it came from.
     pub path: PathBuf,
     /// Its header.
     pub header: Header,
-    /// Data rows with their 1-based line numbers.
-    pub rows: Vec<(u64, csv::ByteRecord)>,
+    /// Every cell's bytes, row after row.
+    text: Vec<u8>,
+    /// Where each cell ends in `text`, `header.len()` per row.
+    ends: Vec<u32>,
+    /// Each row's 1-based line number and where it starts in `text`.
+    rows: Vec<(u64, u32)>,
 }
 
 impl Table {
-    /// Reads `path`; an empty file, a header with no rows, or rows of the
-    /// wrong width are errors.
+    /// Reads `path`; an empty file, a header with no rows, rows of the
+    /// wrong width, or more than [`MAX_TABLE_BYTES`] of them are errors.
     pub fn read(path: &Path) -> Result<Self> {
-        let data = read_input(path)?;
-        let (first, _) = split_header(&data);
-        let header = Header::parse(path, first)?;
-        let mut reader = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .from_reader(data.as_slice());
-        let mut rows = Vec::new();
-        let mut record = csv::ByteRecord::new();
-        loop {
-            match reader.read_byte_record(&mut record) {
-                Ok(false) => break,
-                Ok(true) => {
-                    let line = record.position().map_or(0, |p| p.line());
-                    rows.push((line, record.clone()));
-                }
-                Err(e) => return Err(csv_error(path, &e)),
+        let mut input = Input::open(path)?;
+        let first = input.line()?.unwrap_or_default();
+        let header = Header::parse(path, &first)?;
+        let mut table = Self {
+            path: path.to_path_buf(),
+            header,
+            text: Vec::new(),
+            ends: Vec::new(),
+            rows: Vec::new(),
+        };
+        while let Some(block) = input.block(BLOCK_BYTES)? {
+            if table.text.len() + block.text.len() > MAX_TABLE_BYTES {
+                let message = format!(
+                    "more than {} MiB of rows: calibrate, evaluate and plot hold the whole file",
+                    MAX_TABLE_BYTES >> 20
+                );
+                return Err(Error::input(path, Some(block.first_line), None, message));
+            }
+            for (line, bytes) in block.lines() {
+                table.push(line, bytes)?;
             }
         }
-        if rows.is_empty() {
+        if table.rows.is_empty() {
             return Err(Error::input(
                 path,
                 Some(2),
@@ -169,31 +199,87 @@ impl Table {
                 "no data rows after the header",
             ));
         }
-        Ok(Self {
-            path: path.to_path_buf(),
-            header,
-            rows,
-        })
+        Ok(table)
+    }
+
+    fn push(&mut self, line: u64, bytes: &[u8]) -> Result<()> {
+        let width = self.header.len();
+        let fields = memchr::memchr_iter(b',', bytes).count() + 1;
+        if fields != width {
+            let message = format!("row has {fields} fields, the header has {width}");
+            return Err(Error::input(&self.path, Some(line), None, message));
+        }
+        // MAX_TABLE_BYTES is far below u32::MAX.
+        let offset = |text: &Vec<u8>| u32::try_from(text.len()).unwrap_or(u32::MAX);
+        self.rows.push((line, offset(&self.text)));
+        for (i, cell) in bytes.split(|&b| b == b',').enumerate() {
+            if cell.len() > MAX_CELL_BYTES {
+                let message = format!("a cell longer than {MAX_CELL_BYTES} bytes");
+                return Err(Error::input(
+                    &self.path,
+                    Some(line),
+                    Some(i as u64 + 1),
+                    message,
+                ));
+            }
+            self.text.extend_from_slice(cell);
+            self.ends.push(offset(&self.text));
+        }
+        Ok(())
+    }
+
+    /// Rows.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Whether there are no rows (never, once read).
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// Row `row`'s 1-based line in the file.
+    pub fn line(&self, row: usize) -> Option<u64> {
+        self.rows.get(row).map(|r| r.0)
+    }
+
+    /// The text of column `field` in row `row` (empty if there is none).
+    pub fn text(&self, row: usize, field: usize) -> &[u8] {
+        let width = self.header.len();
+        let Some(&(_, row_start)) = self.rows.get(row) else {
+            return &[];
+        };
+        if field >= width {
+            return &[];
+        }
+        let at = row * width + field;
+        let start = match field {
+            0 => row_start,
+            _ => self.ends.get(at - 1).copied().unwrap_or(row_start),
+        };
+        let end = self.ends.get(at).copied().unwrap_or(start);
+        self.text
+            .get(start as usize..end as usize)
+            .unwrap_or_default()
     }
 
     /// The numbers of column `field` in row `row`; empty is `None`.
     pub fn cell(&self, row: usize, field: usize) -> Result<Option<f64>> {
-        let Some((line, record)) = self.rows.get(row) else {
+        let Some(line) = self.line(row) else {
             return Ok(None);
         };
-        let bytes = record.get(field).unwrap_or_default();
+        let bytes = self.text(row, field);
         parse_cell::<f64>(bytes)
-            .map_err(|_| malformed(&self.path, *line, field, &self.header, bytes))
+            .map_err(|_| malformed(&self.path, line, field, &self.header, bytes))
     }
 
     /// Like [`Table::cell`], but an empty cell is an error.
     pub fn number(&self, row: usize, field: usize) -> Result<f64> {
         self.cell(row, field)?.ok_or_else(|| {
-            let line = self.rows.get(row).map(|r| r.0);
             let name = self.header.names().get(field).cloned().unwrap_or_default();
             Error::input(
                 &self.path,
-                line,
+                self.line(row),
                 Some(field as u64 + 1),
                 format!("empty cell in column '{name}'"),
             )
@@ -231,46 +317,4 @@ impl Table {
             .collect::<Result<_>>()
             .map(Some)
     }
-}
-
-/// Reads a whole input file, decompressing it if it is gzip (recordings
-/// are often kept compressed; the sample set in this repository is).
-pub fn read_input(path: &Path) -> Result<Vec<u8>> {
-    let data = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    if !data.starts_with(&[0x1f, 0x8b]) {
-        return Ok(data);
-    }
-    let mut out = Vec::with_capacity(data.len() * 4);
-    std::io::Read::read_to_end(
-        &mut flate2::read::MultiGzDecoder::new(data.as_slice()),
-        &mut out,
-    )
-    .map_err(|e| Error::input(path, None, None, format!("corrupt gzip data: {e}")))?;
-    Ok(out)
-}
-
-/// Splits raw CSV bytes into the header line (without its line ending) and the rest.
-pub fn split_header(data: &[u8]) -> (&[u8], &[u8]) {
-    match memchr::memchr(b'\n', data) {
-        Some(i) => {
-            let head = &data[..i];
-            (head.strip_suffix(b"\r").unwrap_or(head), &data[i + 1..])
-        }
-        None => (data, &[]),
-    }
-}
-
-/// A csv crate error as one line with its place.
-pub fn csv_error(path: &Path, e: &csv::Error) -> Error {
-    let line = e.position().map(|p| p.line());
-    let message = match e.kind() {
-        csv::ErrorKind::UnequalLengths {
-            expected_len, len, ..
-        } => {
-            format!("row has {len} fields, the header has {expected_len}")
-        }
-        csv::ErrorKind::Utf8 { .. } => "not text (invalid UTF-8)".to_string(),
-        _ => format!("not valid CSV: {e}"),
-    };
-    Error::input(path, line, None, message)
 }

@@ -334,10 +334,10 @@ fn evaluate_splits_a_wrench_when_no_actuator_forces_are_given() {
         .collect::<Vec<_>>()
         .join(",")
         + "\n";
-    for (_, rec) in &full.rows {
+    for r in 0..full.len() {
         let cells: Vec<String> = keep
             .iter()
-            .map(|&i| String::from_utf8_lossy(&rec[i]).to_string())
+            .map(|&i| String::from_utf8_lossy(full.text(r, i)).to_string())
             .collect();
         text += &(cells.join(",") + "\n");
     }

@@ -111,7 +111,7 @@ fn plain() -> Calibration<f64> {
             col(&inflation, "volume_ul"),
             col(&inflation, "pressure_kpa"),
         );
-        let rows: Vec<(f64, f64)> = (0..inflation.rows.len())
+        let rows: Vec<(f64, f64)> = (0..inflation.len())
             .filter(|&r| inflation.number(r, ia).unwrap() == act as f64)
             .map(|r| {
                 (
@@ -135,7 +135,7 @@ fn plain() -> Calibration<f64> {
             col(&loading, "compression_mm"),
         );
         let mut levels: BTreeMap<u64, [f64; 4]> = BTreeMap::new();
-        for r in (0..loading.rows.len()).filter(|&r| loading.number(r, la).unwrap() == act as f64) {
+        for r in (0..loading.len()).filter(|&r| loading.number(r, la).unwrap() == act as f64) {
             let v = loading.number(r, lv).unwrap();
             let pe = loading.number(r, lp).unwrap() - p_int(v);
             let (f, c) = (

@@ -99,14 +99,12 @@ fn as_good_as_the_long_file(sweep: Sweep, name: &str) {
     let table = Table::read(&recording).unwrap();
     let column = |c: &str| table.header.find(c).unwrap();
     let (p3, status) = (column("p3_kpa"), column("status"));
-    let missing = (0..table.rows.len())
+    let missing = (0..table.len())
         .filter(|&r| table.cell(r, p3).unwrap().is_none())
         .count();
-    let out_of_range = table
-        .rows
-        .iter()
-        .filter(|(_, row)| {
-            let status = String::from_utf8_lossy(&row[status]).to_string();
+    let out_of_range = (0..table.len())
+        .filter(|&r| {
+            let status = String::from_utf8_lossy(table.text(r, status)).to_string();
             status.split(';').any(|s| s == "volume_out_of_range")
         })
         .count();
@@ -154,8 +152,8 @@ fn long_file() -> Vec<Vec<(String, String, String)>> {
     let column = |name: &str| table.header.find(name).unwrap();
     let [t, actuator, v, p] = ["t_s", "actuator", "volume_ul", "pressure_kpa"].map(column);
     let mut groups = vec![Vec::new(); 6];
-    for (_, row) in &table.rows {
-        let cell = |i: usize| String::from_utf8_lossy(&row[i]).to_string();
+    for r in 0..table.len() {
+        let cell = |i: usize| String::from_utf8_lossy(table.text(r, i)).to_string();
         let i: usize = cell(actuator).parse().unwrap();
         groups[i - 1].push((cell(t), cell(v), cell(p)));
     }

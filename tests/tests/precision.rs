@@ -53,7 +53,7 @@ fn single_precision_matches_the_double_reference() {
         let p: Vec<usize> = (1..=6)
             .map(|i| t.header.require(&format!("p{i}_kpa")).unwrap())
             .collect();
-        for r in 0..t.rows.len() {
+        for r in 0..t.len() {
             let mut r64 = Reading::<f64>::default();
             let mut r32 = Reading::<f32>::default();
             for i in 0..6 {

@@ -39,7 +39,7 @@ fn geometry(path: Option<&Path>, n: usize, inflation: &Path) -> Result<(Vec<f64>
         }
         return Ok((PAPER_PHI_DEG.to_vec(), PAPER_Z_MM.to_vec()));
     };
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = calfile::read_text(path, "a geometry file")?;
     let g: GeometryFile = toml::from_str(&text).map_err(|e| {
         let line = e
             .span()
@@ -75,10 +75,10 @@ fn by_actuator<S>(
         .collect::<Result<_>>()?;
     let mut groups: BTreeMap<usize, Vec<S>> = BTreeMap::new();
     let mut values = vec![0.0; fields.len()];
-    for row in 0..table.rows.len() {
+    for row in 0..table.len() {
         let id = table.number(row, actuator)?;
         if !(id >= 1.0 && id <= MAX_ACTUATORS as f64 && id.fract() == 0.0) {
-            let line = table.rows.get(row).map(|r| r.0);
+            let line = table.line(row);
             let message =
                 format!("actuator must be a whole number from 1 to {MAX_ACTUATORS}, is {id}");
             return Err(Error::input(
@@ -176,8 +176,8 @@ pub fn run(
     let segments: Vec<String> = reports.iter().map(|r| r.segments.to_string()).collect();
     eprintln!(
         "calibrate: {n} actuators from {} + {} rows, P_int segments [{}], noise floor [{}] mN, id {:08x}, {:.2} s",
-        inflation_table.rows.len(),
-        loading_table.rows.len(),
+        inflation_table.len(),
+        loading_table.len(),
         segments.join(" "),
         floors.join(" "),
         calibration.id,

@@ -1,8 +1,9 @@
 //! `otosense estimate`: a trial in, one estimate per row out (docs/interfaces.md,
 //! "Trial" → "Estimates").
 //!
-//! The file is read whole and cut into chunks at line ends; chunks are
-//! parsed, estimated and formatted in parallel and written in order. The
+//! The file is read as a stream of pieces of whole lines (a few at a time,
+//! so memory does not grow with the trial); pieces are parsed, estimated
+//! and formatted in parallel and written in order. The
 //! alarm column is the device's rule and latch ([`AlarmLatch`]) with the
 //! given settings, applied row by row as the chunks are written, so that a
 //! recording of the device replays to the device's alarm frame for frame;
@@ -26,8 +27,9 @@ use crate::{
     calfile,
     error::{Error, Result},
     estimates,
+    input::{self, Block, Input},
     progress::Progress,
-    table::{Header, malformed, parse_cell, read_input, split_header},
+    table::{Header, malformed, parse_cell},
 };
 
 /// How ambient pressure is found.
@@ -168,17 +170,19 @@ fn parse_row(
     Ok(Row { reading, recorded })
 }
 
-/// The data lines of `chunk` with their 1-based line numbers within it,
-/// without line endings; blank lines are skipped.
-fn lines(chunk: &[u8]) -> impl Iterator<Item = (u64, &[u8])> {
-    let ends = memchr::memchr_iter(b'\n', chunk).chain(std::iter::once(chunk.len()));
-    let mut start = 0;
-    ends.enumerate().filter_map(move |(k, end)| {
-        let line = chunk.get(start..end).unwrap_or_default();
-        start = end + 1;
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
-        (!line.trim_ascii().is_empty()).then_some((k as u64 + 1, line))
-    })
+/// Bytes of a trial estimated as one piece: some 4,500 rows, enough that
+/// the lead-in each piece replays is about 1 % of it.
+const BLOCK_BYTES: usize = 1 << 20;
+/// Bytes of the leading zero-volume rows kept while ambient is taken from
+/// them, to be estimated without reading them again; past this the file is
+/// opened a second time instead.
+const MAX_HELD_BYTES: usize = 8 << 20;
+
+/// Pieces read, being estimated or waiting to be written at once: enough to
+/// keep every thread busy, few enough that memory stays a few tens of MB
+/// (each piece is about 4 times [`BLOCK_BYTES`] with its estimates).
+fn in_flight() -> usize {
+    (2 * rayon::current_num_threads()).clamp(4, 16)
 }
 
 /// Runs `estimate` with the device's `settings`.
@@ -191,15 +195,14 @@ pub fn run(
 ) -> Result<Summary> {
     let started = Instant::now();
     let mut estimator = load_estimator(calibration)?;
-    let data = read_input(input)?;
-    let trial = Trial::parse(input, &data, estimator.len())?;
-    let zeroed = match zero {
+    let mut trial = Trial::open(input, estimator.len())?;
+    let (zeroed, held) = match zero {
         Zero::Auto => trial.zero_ambient(&mut estimator)?,
-        Zero::Off => 0,
+        Zero::Off => (0, Vec::new()),
     };
     let summary = Summary {
         zeroed,
-        ..trial.estimate_into(output, &estimator, settings)?
+        ..trial.estimate_into(output, &estimator, settings, held)?
     };
     eprintln!(
         "estimate: {} rows, {} faults, {} alarms, {} rows zeroed, {:.2} s",
@@ -225,55 +228,68 @@ fn load_estimator(calibration: &Path) -> Result<Estimator<f32>> {
     })
 }
 
-/// A trial read whole: its header, columns and data lines.
+/// A trial being read: its header and columns, and the rest of the file.
 struct Trial<'a> {
     path: &'a Path,
-    data: &'a [u8],
-    head: &'a [u8],
-    body: &'a [u8],
+    input: Input,
     header: Header,
     cols: Columns,
 }
 
+/// One piece of the trial to estimate: its lines, and the lines before
+/// them that the plausibility flags depend on.
+struct Work {
+    index: usize,
+    block: Block,
+    lead: Vec<u8>,
+}
+
 impl<'a> Trial<'a> {
-    fn parse(path: &'a Path, data: &'a [u8], n: usize) -> Result<Self> {
-        let (head, body) = split_header(data);
-        let header = Header::parse(path, head)?;
+    fn open(path: &'a Path, n: usize) -> Result<Self> {
+        let mut input = Input::open(path)?;
+        let head = input.line()?.unwrap_or_default();
+        let header = Header::parse(path, &head)?;
         let cols = Columns::find(&header, n)?;
-        if body.iter().all(|b| b.is_ascii_whitespace()) {
-            return Err(Error::input(
-                path,
-                Some(2),
-                None,
-                "no data rows after the header",
-            ));
-        }
         Ok(Self {
             path,
-            data,
-            head,
-            body,
+            input,
             header,
             cols,
         })
     }
 
-    /// Takes ambient from the leading zero-volume rows; returns how many.
-    fn zero_ambient(&self, estimator: &mut Estimator<f32>) -> Result<u64> {
+    /// Takes ambient from the leading zero-volume rows; returns how many,
+    /// and the pieces read for it, to be estimated first.
+    fn zero_ambient(&mut self, estimator: &mut Estimator<f32>) -> Result<(u64, Vec<Block>)> {
         let mut zeroing = AmbientZeroing::default();
         let mut ends = Vec::new();
         let mut zeroed = 0;
-        for (k, line) in lines(self.body) {
-            cut(line, &mut ends);
-            let row = parse_row(line, &ends, &self.cols, &self.header, self.path, 1 + k)?;
-            if !zeroing.push(estimator.calibration(), &row.reading) {
+        let (mut held, mut held_bytes, mut reopen) = (Vec::new(), 0, false);
+        while zeroing.is_leading() {
+            let Some(block) = self.input.block(BLOCK_BYTES)? else {
                 break;
+            };
+            for (line, bytes) in block.lines() {
+                cut(bytes, &mut ends);
+                let row = parse_row(bytes, &ends, &self.cols, &self.header, self.path, line)?;
+                if !zeroing.push(estimator.calibration(), &row.reading) {
+                    break;
+                }
+                zeroed += 1;
             }
-            zeroed += 1;
+            held_bytes += block.text.len();
+            held.push(block);
+            if held_bytes > MAX_HELD_BYTES {
+                held.clear();
+                reopen = true;
+            }
         }
         let ambient = zeroing.ambient_kpa(estimator.calibration());
         estimator.set_ambient_kpa(&ambient);
-        Ok(zeroed)
+        if reopen {
+            *self = Self::open(self.path, self.cols.n)?;
+        }
+        Ok((zeroed, held))
     }
 
     /// The estimates file's header line.
@@ -288,92 +304,140 @@ impl<'a> Trial<'a> {
         line
     }
 
-    /// Estimates every row into `output`: chunks in parallel, written and
-    /// latched in order.
+    /// Estimates every row into `output`, `held` (the first pieces, read
+    /// already) then the rest of the file: pieces are read in turn,
+    /// estimated in parallel, and latched and written in order.
     fn estimate_into(
-        &self,
+        &mut self,
         output: &Path,
         estimator: &Estimator<f32>,
         settings: &Settings<f32>,
+        held: Vec<Block>,
     ) -> Result<Summary> {
-        let chunks = split_lines(self.body, (self.body.len() / 64).max(1 << 18));
-        let progress = Progress::new("estimate", chunks.len() as u64);
+        let size = std::fs::metadata(self.path).map_or(0, |m| m.len());
+        let progress = Progress::new("estimate", size);
         let header_line = self.header_line();
         // Written beside the output and renamed at the end: bad input found
         // half-way leaves no half-written file, and an earlier one stands.
         let dir = output.parent().filter(|d| !d.as_os_str().is_empty());
         let tmp = tempfile::NamedTempFile::new_in(dir.unwrap_or(Path::new(".")))
             .map_err(|e| Error::io(output, e))?;
-        let (tx, rx) = std::sync::mpsc::channel();
+        // A piece is read only with a credit, which the writer gives back
+        // once it has written one: at most `in_flight` are held at once.
+        let slots = in_flight();
+        let (credit_tx, credit_rx) = std::sync::mpsc::sync_channel(slots);
+        for _ in 0..slots {
+            let _ = credit_tx.send(());
+        }
+        let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<Work>(slots);
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        let (header, cols, path) = (&self.header, &self.cols, self.path);
+        let input = &mut self.input;
         let totals = std::thread::scope(|scope| {
-            // The writer puts chunks out in order while later ones are estimated.
             let writer = scope.spawn(|| {
                 let mut out = Output::new(tmp.as_file(), output, *settings);
                 out.write(header_line.as_bytes())?;
-                out.write_in_order(rx)
+                out.write_in_order(done_rx, credit_tx, &progress)
             });
-            chunks
-                .par_iter()
-                .enumerate()
-                .for_each_with(tx, |tx, (i, &(offset, chunk))| {
-                    let lead = lead_in(self.body, offset, plausibility::HISTORY);
-                    let out = self
-                        .estimate_chunk(lead, chunk, estimator, settings)
-                        .map_err(|e| relocate(e, self.data, self.head.len() + 1 + offset));
-                    progress.inc();
+            let reader_done = done_tx.clone();
+            scope.spawn(move || {
+                let blocks = held
+                    .into_iter()
+                    .map(Ok)
+                    .chain(std::iter::from_fn(|| input.block(BLOCK_BYTES).transpose()));
+                let mut lead = Vec::new();
+                for (index, block) in blocks.enumerate() {
+                    if credit_rx.recv().is_err() {
+                        // The writer stopped at an error.
+                        return;
+                    }
+                    let block = match block {
+                        Ok(block) => block,
+                        Err(e) => {
+                            let _ = reader_done.send((index, Err(e)));
+                            return;
+                        }
+                    };
+                    let next = next_lead(&lead, &block.text, plausibility::HISTORY);
+                    let work = Work {
+                        index,
+                        block,
+                        lead: std::mem::replace(&mut lead, next),
+                    };
+                    if work_tx.send(work).is_err() {
+                        return;
+                    }
+                }
+            });
+            work_rx
+                .into_iter()
+                .par_bridge()
+                .for_each_with(done_tx, |tx, work| {
+                    let out = estimate_chunk(header, cols, path, &work, estimator, settings);
                     // A writer that stopped at an error needs no more chunks.
-                    let _ = tx.send((i, out));
+                    let _ = tx.send((work.index, out));
                 });
             writer
                 .join()
                 .unwrap_or_else(|_| Err(Error::Device("the output writer stopped".into())))
         })?;
         progress.finish();
+        if totals.rows == 0 {
+            return Err(Error::input(
+                self.path,
+                Some(2),
+                None,
+                "no data rows after the header",
+            ));
+        }
         tmp.persist(output)
             .map_err(|e| Error::io(output, e.error))?;
         Ok(totals)
     }
+}
 
-    /// Estimates `chunk`'s rows, after `lead`, the rows before it that the
-    /// plausibility flags depend on (already checked, in the chunk before).
-    fn estimate_chunk(
-        &self,
-        lead: &[u8],
-        chunk: &[u8],
-        estimator: &Estimator<f32>,
-        settings: &Settings<f32>,
-    ) -> Result<Chunk> {
-        let cols = &self.cols;
-        let mut out = Vec::with_capacity(chunk.len() * 3);
-        let mut verdicts = Vec::new();
-        let mut ends = Vec::with_capacity(cols.width);
-        let mut plausibility = Plausibility::default();
-        for (line, bytes) in lines(lead) {
-            cut(bytes, &mut ends);
-            if let Ok(row) = parse_row(bytes, &ends, cols, &self.header, self.path, line) {
-                plausibility.check(estimator, &row.reading);
-            }
+/// Estimates a piece's rows, after its lead-in, the rows before it that
+/// the plausibility flags depend on (already checked, in the piece before).
+fn estimate_chunk(
+    header: &Header,
+    cols: &Columns,
+    path: &Path,
+    work: &Work,
+    estimator: &Estimator<f32>,
+    settings: &Settings<f32>,
+) -> Result<Chunk> {
+    let mut out = Vec::with_capacity(work.block.text.len() * 3);
+    let mut verdicts = Vec::new();
+    let mut ends = Vec::with_capacity(cols.width);
+    let mut plausibility = Plausibility::default();
+    for (line, bytes) in input::lines(&work.lead, 0) {
+        cut(bytes, &mut ends);
+        if let Ok(row) = parse_row(bytes, &ends, cols, header, path, line) {
+            plausibility.check(estimator, &row.reading);
         }
-        // Lines within the chunk are 1-based; `relocate` adds what precedes it.
-        for (line, bytes) in lines(chunk) {
-            cut(bytes, &mut ends);
-            let row = parse_row(bytes, &ends, cols, &self.header, self.path, line)?;
-            let mut e = estimator.step(settings, &row.reading);
-            e.flag(plausibility.check(estimator, &row.reading));
-            // The alarm is latched by the writer, in order.
-            let frame = EstimateFrame::of_estimate(&row.reading, &e, cols.n, row.recorded, false);
-            out.extend_from_slice(field(bytes, &ends, cols.t).trim_ascii());
-            let alarm_at = estimates::push_row(&mut out, &frame, cols.n);
-            out.push(b'\n');
-            verdicts.push(Verdict {
-                alarm_at,
-                unsafe_or_untrusted: e.alarm || !row.recorded.is_empty(),
-                tip_mm: e.tip_mm,
-                faulty: frame.status != 0,
-            });
-        }
-        Ok(Chunk { out, verdicts })
     }
+    for (line, bytes) in work.block.lines() {
+        cut(bytes, &mut ends);
+        let row = parse_row(bytes, &ends, cols, header, path, line)?;
+        let mut e = estimator.step(settings, &row.reading);
+        e.flag(plausibility.check(estimator, &row.reading));
+        // The alarm is latched by the writer, in order.
+        let frame = EstimateFrame::of_estimate(&row.reading, &e, cols.n, row.recorded, false);
+        out.extend_from_slice(field(bytes, &ends, cols.t).trim_ascii());
+        let alarm_at = estimates::push_row(&mut out, &frame, cols.n);
+        out.push(b'\n');
+        verdicts.push(Verdict {
+            alarm_at,
+            unsafe_or_untrusted: e.alarm || !row.recorded.is_empty(),
+            tip_mm: e.tip_mm,
+            faulty: frame.status != 0,
+        });
+    }
+    Ok(Chunk {
+        out,
+        verdicts,
+        consumed: work.block.consumed,
+    })
 }
 
 /// What the latch needs of one row, and where its alarm cell is.
@@ -388,6 +452,8 @@ struct Verdict {
 struct Chunk {
     out: Vec<u8>,
     verdicts: Vec<Verdict>,
+    /// How far into the file its piece ends, for progress.
+    consumed: u64,
 }
 
 /// The estimates file being written, with the alarm latch across rows.
@@ -417,10 +483,13 @@ impl<'a> Output<'a> {
     }
 
     /// Latches and writes each chunk as its turn comes, holding back those
-    /// that finish early; returns the rows' totals.
+    /// that finish early, and gives a credit back for each written;
+    /// returns the rows' totals.
     fn write_in_order(
         mut self,
         chunks: std::sync::mpsc::Receiver<(usize, Result<Chunk>)>,
+        credits: std::sync::mpsc::SyncSender<()>,
+        progress: &Progress,
     ) -> Result<Summary> {
         let mut waiting = std::collections::BTreeMap::new();
         let mut next = 0;
@@ -430,7 +499,10 @@ impl<'a> Output<'a> {
                 let mut chunk = chunk?;
                 self.latch_alarms(&mut chunk);
                 self.write(&chunk.out)?;
+                progress.set(chunk.consumed);
                 next += 1;
+                // The reader may have ended: nobody to give it to.
+                let _ = credits.send(());
             }
         }
         self.out.flush().map_err(|e| Error::io(self.path, e))?;
@@ -453,52 +525,19 @@ impl<'a> Output<'a> {
     }
 }
 
-/// The last `n` lines of `body` before `offset` (a line start).
-fn lead_in(body: &[u8], offset: usize, n: usize) -> &[u8] {
-    let before = body.get(..offset).unwrap_or_default();
-    // The newline ending the line before `offset` is the first one found.
-    let start = memchr::memrchr_iter(b'\n', before)
-        .nth(n)
-        .map_or(0, |i| i + 1);
-    before.get(start..).unwrap_or_default()
-}
-
-/// Cuts `body` into pieces of about `target` bytes that end at line ends,
-/// each with its byte offset.
-fn split_lines(body: &[u8], target: usize) -> Vec<(usize, &[u8])> {
-    let mut chunks = Vec::new();
-    let mut start = 0;
-    while start < body.len() {
-        let end = match body
-            .get(start + target..)
-            .and_then(|rest| memchr::memchr(b'\n', rest))
-        {
-            Some(i) => start + target + i + 1,
-            None => body.len(),
-        };
-        chunks.push((start, &body[start..end]));
-        start = end;
-    }
-    chunks
-}
-
-/// Gives an error found in a chunk its line in the whole file.
-fn relocate(e: Error, data: &[u8], chunk_offset: usize) -> Error {
-    match e {
-        Error::Input {
-            path,
-            line: Some(l),
-            column,
-            message,
-        } => {
-            let before = memchr::memchr_iter(b'\n', &data[..chunk_offset.min(data.len())]).count();
-            Error::Input {
-                path,
-                line: Some(l + before as u64),
-                column,
-                message,
-            }
+/// The last `n` lines of `lead` followed by `text` (whole lines): the
+/// lead-in of the piece after `text`.
+fn next_lead(lead: &[u8], text: &[u8], n: usize) -> Vec<u8> {
+    // The newline ending the last line is the first one found.
+    match memchr::memrchr_iter(b'\n', text).nth(n) {
+        Some(i) => text.get(i + 1..).unwrap_or_default().to_vec(),
+        None => {
+            let mut all = lead.to_vec();
+            all.extend_from_slice(text);
+            let start = memchr::memrchr_iter(b'\n', &all)
+                .nth(n)
+                .map_or(0, |i| i + 1);
+            all.split_off(start)
         }
-        other => other,
     }
 }

@@ -83,25 +83,25 @@ impl Pair<'_> {
     fn read<'a>(estimates: &'a Path, reference: &Path) -> Result<Pair<'a>> {
         let est = Table::read(estimates)?;
         let refr = Table::read(reference)?;
-        if est.rows.len() != refr.rows.len() {
+        if est.len() != refr.len() {
             let message = format!(
                 "{} rows, but the reference {} has {}",
-                est.rows.len(),
+                est.len(),
                 reference.display(),
-                refr.rows.len()
+                refr.len()
             );
             return Err(Error::input(estimates, None, None, message));
         }
         let (et, rt) = (est.header.require("t_s")?, refr.header.require("t_s")?);
-        for row in 0..est.rows.len() {
+        for row in 0..est.len() {
             let (a, b) = (est.number(row, et)?, refr.number(row, rt)?);
             if (a - b).abs() > 1e-6 * a.abs().max(1.0) {
-                let line = est.rows.get(row).map(|r| r.0);
+                let line = est.line(row);
                 let message = format!("t_s {a} does not match the reference's {b} on the same row");
                 return Err(Error::input(estimates, line, Some(et as u64 + 1), message));
             }
         }
-        let rows = est.rows.len();
+        let rows = est.len();
         Ok(Pair {
             est,
             refr,

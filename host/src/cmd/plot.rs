@@ -111,11 +111,11 @@ fn series(table: &Table, column: &str) -> Result<Option<Series>> {
         return Ok(None);
     };
     let t = table.header.require("t_s")?;
-    (0..table.rows.len())
+    (0..table.len())
         .map(|r| {
             let time = table.number(r, t)?;
             if !(time.abs() <= LIMIT) {
-                let line = table.rows.get(r).map(|row| row.0);
+                let line = table.line(r);
                 let message = "t_s is not a usable time";
                 return Err(Error::input(&table.path, line, Some(t as u64 + 1), message));
             }

@@ -71,8 +71,8 @@ fn recording_columns(table: &Table) -> Result<Vec<(usize, usize)>> {
 
 /// One actuator's samples: every row where both its cells hold a reading.
 fn column_samples(table: &Table, v: usize, p: usize) -> Result<Vec<InflationSample>> {
-    let mut samples = Vec::with_capacity(table.rows.len());
-    for row in 0..table.rows.len() {
+    let mut samples = Vec::with_capacity(table.len());
+    for row in 0..table.len() {
         let (Some(volume_ul), Some(pressure_kpa)) =
             (finite(table, row, v)?, finite(table, row, p)?)
         else {
@@ -91,7 +91,7 @@ fn column_samples(table: &Table, v: usize, p: usize) -> Result<Vec<InflationSamp
 fn finite(table: &Table, row: usize, field: usize) -> Result<Option<f64>> {
     let x = table.cell(row, field)?;
     if x.is_some_and(|x| !x.is_finite()) {
-        let line = table.rows.get(row).map(|r| r.0);
+        let line = table.line(row);
         let name = table.header.names().get(field).cloned().unwrap_or_default();
         let message = format!("'{name}' is not a finite number");
         return Err(Error::input(
