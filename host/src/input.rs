@@ -31,7 +31,7 @@ pub const MAX_CELL_BYTES: usize = 1024;
 /// a bound a stream of newlines would be read for ever without a row.
 pub const MAX_BLANK_BYTES: usize = MAX_LINE_BYTES;
 /// Gzip input may expand at most this many times over: recordings compress
-/// 3–5 times, a monitor log at rest (every reading the same) under 30;
+/// 3–5 times, a monitor log with every reading constant under 40;
 /// deflate's limit, a bomb's, is 1032.
 pub const MAX_GZIP_RATIO: u64 = 100;
 /// The ratio is checked once this much has come out, so that a short file's

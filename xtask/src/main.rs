@@ -5,15 +5,20 @@
 //!   budgets; `qemu --check-regression` tests that the step budget catches
 //!   a deliberate regression.
 //! - `bench`: the whole speed table, host and device.
+//! - `fuzz --seconds N`: every fuzz target for N seconds, failing on a crash.
+//! - `soak --simulated-s S`: the rig and the host in one process on a
+//!   simulated clock, with faults, checked for loss, memory and reports.
 
 mod bench;
 mod budget;
 mod elf;
 mod emulator;
 mod firmware;
+mod fuzz;
 mod m7;
 mod prereq;
 mod proof;
+mod soak;
 mod workspace;
 
 use std::process::ExitCode;
@@ -37,6 +42,27 @@ enum Task {
     },
     /// Print the speed table: host benchmarks, the numpy peer, M7 counts, flash and RAM.
     Bench,
+    /// Run every fuzz target (`cargo fuzz list`) for a while; fail on any crash.
+    Fuzz {
+        /// Seconds per target.
+        #[arg(long, default_value_t = 60)]
+        seconds: u64,
+        /// Only this target.
+        #[arg(long)]
+        target: Option<String>,
+    },
+    /// Soak the device loop, the virtual rig and the host's loggers on a simulated clock.
+    Soak {
+        /// Simulated seconds to run.
+        #[arg(long, default_value_t = 3600)]
+        simulated_s: u64,
+        /// The fault schedule's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Build without optimisations (quicker to build, slower to run).
+        #[arg(long)]
+        dev: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -49,6 +75,12 @@ fn main() -> ExitCode {
             check_regression: true,
         } => proof::check_regression(&ws),
         Task::Bench => bench::run(&ws),
+        Task::Fuzz { seconds, target } => fuzz::run(&ws, seconds, target.as_deref()),
+        Task::Soak {
+            simulated_s,
+            seed,
+            dev,
+        } => soak::run(&ws, simulated_s, seed, dev),
     });
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -58,6 +58,11 @@ impl Workspace {
         })
     }
 
+    /// The cargo program this xtask runs.
+    pub fn cargo_program(&self) -> &OsString {
+        &self.cargo
+    }
+
     /// Runs `cargo ARGS` in the workspace root, its output going to ours.
     pub fn cargo(&self, args: &[&str]) -> Result<()> {
         self.cargo_with(args, &[])

@@ -185,7 +185,7 @@ fn in_flight() -> usize {
     (2 * rayon::current_num_threads()).clamp(4, 16)
 }
 
-/// Runs `estimate` with the device's `settings`.
+/// Runs `estimate` with the device's `settings`, and prints its summary line.
 pub fn run(
     calibration: &Path,
     input: &Path,
@@ -194,16 +194,7 @@ pub fn run(
     zero: Zero,
 ) -> Result<Summary> {
     let started = Instant::now();
-    let mut estimator = load_estimator(calibration)?;
-    let mut trial = Trial::open(input, estimator.len())?;
-    let (zeroed, held) = match zero {
-        Zero::Auto => trial.zero_ambient(&mut estimator)?,
-        Zero::Off => (0, Vec::new()),
-    };
-    let summary = Summary {
-        zeroed,
-        ..trial.estimate_into(output, &estimator, settings, held)?
-    };
+    let summary = estimate(calibration, input, output, settings, zero)?;
     eprintln!(
         "estimate: {} rows, {} faults, {} alarms, {} rows zeroed, {:.2} s",
         summary.rows,
@@ -213,6 +204,26 @@ pub fn run(
         started.elapsed().as_secs_f64()
     );
     Ok(summary)
+}
+
+/// Estimates `input` into `output`, silently.
+pub fn estimate(
+    calibration: &Path,
+    input: &Path,
+    output: &Path,
+    settings: &Settings<f32>,
+    zero: Zero,
+) -> Result<Summary> {
+    let mut estimator = load_estimator(calibration)?;
+    let mut trial = Trial::open(input, estimator.len())?;
+    let (zeroed, held) = match zero {
+        Zero::Auto => trial.zero_ambient(&mut estimator)?,
+        Zero::Off => (0, Vec::new()),
+    };
+    Ok(Summary {
+        zeroed,
+        ..trial.estimate_into(output, &estimator, settings, held)?
+    })
 }
 
 /// The calibration as the device uses it (in `f32`).
