@@ -2,6 +2,7 @@
 
 mod common;
 mod corruption;
+mod fixed_size;
 mod round_trip;
 mod sizes;
 mod upload;
