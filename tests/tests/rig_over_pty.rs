@@ -2,7 +2,8 @@
 //! pseudo-terminal (issue 4): nothing sent is lost from the log, the
 //! estimates match the rig's ground truth, the MCAP file reads back, and
 //! Ctrl-C or a killed rig leave complete files, and a monitor never
-//! follows a pty's number to the next rig.
+//! follows a pty's number to the next rig; a host that stops reading for
+//! 2 s sees the gap, counted, and recovers.
 
 use std::{
     collections::{BTreeMap, BTreeSet},
@@ -408,4 +409,72 @@ fn a_device_restart_is_warned_and_the_calibration_uploaded_again() {
         .filter(|w| num(&w[1], "seq") < num(&w[0], "seq"))
         .count();
     assert_eq!(restarts, 1);
+}
+
+#[test]
+fn a_host_that_stops_reading_for_2_s_sees_the_gap_and_recovers() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth_path = dir.path().join("truth.csv");
+    let (mut sim, port) = start_sim(&truth_path);
+    let mut mon = monitor(&port, dir.path(), "9");
+    // A busy laptop: the monitor does not read for 2 s.
+    std::thread::sleep(Duration::from_secs(3));
+    let pid = Pid::from_raw(mon.id() as i32);
+    signal::kill(pid, signal::Signal::SIGSTOP).unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    signal::kill(pid, signal::Signal::SIGCONT).unwrap();
+    let status = wait(&mut mon, Duration::from_secs(30));
+    interrupt(&sim);
+    wait(&mut sim, Duration::from_secs(10));
+    let said = output(&mut mon);
+    assert!(status.success(), "{said}");
+    let log = read_csv(&dir.path().join("run.csv"));
+    // Nothing the device sent was lost: what is missing, it dropped.
+    assert_every_sent_frame_logged(&log, &read_truth(&truth_path));
+    let gaps: Vec<(usize, u64)> = log
+        .windows(2)
+        .enumerate()
+        .map(|(i, w)| (i, num(&w[1], "seq") as u64 - num(&w[0], "seq") as u64 - 1))
+        .filter(|&(_, missing)| missing > 0)
+        .collect();
+    let &(at, missing) = gaps.iter().max_by_key(|g| g.1).expect("a gap in the log");
+    // The pty holds about a second of frames; the rest of the 2 s the
+    // device could not send.
+    assert!(missing > 50, "{missing} frames missing: {gaps:?}");
+    // The device went on estimating (and driving its alarm) every cycle
+    // meanwhile: the sequence numbers kept pace with its clock.
+    let (before, after) = (&log[at], &log[at + 1]);
+    let cycles = num(after, "seq") - num(before, "seq");
+    let cycle_ms = 1e3 * (num(after, "t_s") - num(before, "t_s")) / cycles;
+    assert!(
+        (4.0..7.0).contains(&cycle_ms),
+        "{cycle_ms} ms a cycle across the gap"
+    );
+    // The monitor counts the gap, names the device's own count of what it
+    // dropped, and recovers: frames at the full rate after it.
+    let total_missing: u64 = gaps.iter().map(|g| g.1).sum();
+    let summary = said.lines().rfind(|l| l.starts_with("monitor: ")).unwrap();
+    assert!(
+        summary.contains(&format!("{total_missing} lost")),
+        "{summary}"
+    );
+    let dropped: u64 = summary
+        .split(", ")
+        .find_map(|p| p.strip_suffix(" dropped by the device"))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no count of the device's drops: {summary}"));
+    assert!(
+        dropped >= total_missing,
+        "{dropped} dropped, {total_missing} missing"
+    );
+    let after_gap = log.len() - at - 1;
+    assert!(after_gap > 400, "{after_gap} frames after the gap");
+    let rates: Vec<f64> = said
+        .lines()
+        .filter_map(|l| l.split(" · ").nth(1)?.strip_suffix(" fps")?.parse().ok())
+        .collect();
+    assert!(
+        rates.last().is_some_and(|&fps| fps > 120.0),
+        "the rate recovers: {rates:?}"
+    );
 }
