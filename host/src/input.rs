@@ -259,11 +259,6 @@ impl Input {
         self.source.path()
     }
 
-    /// Bytes taken from the file so far (compressed ones, for gzip).
-    pub fn consumed(&self) -> u64 {
-        self.source.consumed()
-    }
-
     /// The next line, without its line ending, blank or not (a header is
     /// read this way); `None` at the end of the file.
     pub fn line(&mut self) -> Result<Option<Vec<u8>>> {
