@@ -1,6 +1,6 @@
 //! The calibration model: per actuator, where it sits, its ambient pressure,
-//! `P_int(V)`, `a(V)`, `k(V)`, the volume range where they hold, and its
-//! contact noise floor. Serialisable (postcard for the device, TOML for
+//! `P_int(V)`, `a(V)`, `k(V)`, the volume range where they hold, its
+//! contact noise floor and its error model. Serialisable (postcard for the device, TOML for
 //! people) and checked before use.
 
 use heapless::Vec;
@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::{
     MAX_ACTUATORS, Real,
     curve::{Curve, CurveError},
+    error_model::{self, ErrorLevel, ErrorModelError, MAX_ERROR_LEVELS},
     geometry::{Geometry, GeometryError},
 };
 
@@ -41,6 +42,10 @@ pub struct Actuator<T: Real> {
     pub transmission_mn_per_kpa: Curve<T>,
     /// `k(V)`: stiffness along the actuator's axis (N/mm).
     pub stiffness_n_per_mm: Curve<T>,
+    /// The errors measured at each loading level, by volume; empty in a
+    /// calibration written before error models (its bounds are unknown).
+    #[serde(default)]
+    pub error_model: Vec<ErrorLevel<T>, MAX_ERROR_LEVELS>,
 }
 
 /// A whole robot's calibration.
@@ -74,6 +79,8 @@ pub enum Field {
     Transmission,
     /// `stiffness_n_per_mm`.
     Stiffness,
+    /// `error_model`.
+    ErrorModel,
 }
 
 impl Field {
@@ -87,6 +94,7 @@ impl Field {
             Field::InternalPressure => "p_int_gauge_kpa",
             Field::Transmission => "transmission_mn_per_kpa",
             Field::Stiffness => "stiffness_n_per_mm",
+            Field::ErrorModel => "error_model",
         }
     }
 }
@@ -124,6 +132,13 @@ pub enum CalibrationError {
         field: Field,
         /// The smallest value found over the valid range.
         min: f64,
+    },
+    /// An actuator's error model is malformed (actuator 1-based).
+    ErrorModel {
+        /// Actuator, 1-based.
+        actuator: usize,
+        /// What is wrong with it.
+        error: ErrorModelError,
     },
     /// The actuators' directions do not span the task space (`H` rank < 4).
     Geometry(GeometryError),
@@ -168,6 +183,15 @@ impl core::fmt::Display for CalibrationError {
                 "actuator {actuator}: {} must be > 0 over volume_range_ul",
                 field.name()
             ),
+            Self::ErrorModel { actuator, error } => {
+                let what = match error {
+                    ErrorModelError::Value => {
+                        "has a value that is not finite, or a deviation below 0"
+                    }
+                    ErrorModelError::Unordered => "volumes must be strictly increasing",
+                };
+                write!(f, "actuator {actuator}: error_model {what}")
+            }
             Self::Geometry(GeometryError::Count) => write!(f, "too many actuators"),
             Self::Geometry(GeometryError::NonFinite(i)) => {
                 write!(f, "actuator {}: phi_deg/z_mm not finite", i + 1)
@@ -206,6 +230,8 @@ impl<T: Real> Actuator<T> {
                 error,
             })?;
         }
+        error_model::validate(&self.error_model)
+            .map_err(|error| CalibrationError::ErrorModel { actuator, error })?;
         for (field, curve) in &curves[1..] {
             let (min, _) = curve.range_over(lo, hi);
             if !(min > T::zero()) {
@@ -266,6 +292,7 @@ impl<T: Real> Calibration<T> {
                     p_int_gauge_kpa: a.p_int_gauge_kpa.cast(),
                     transmission_mn_per_kpa: a.transmission_mn_per_kpa.cast(),
                     stiffness_n_per_mm: a.stiffness_n_per_mm.cast(),
+                    error_model: a.error_model.iter().map(ErrorLevel::cast).collect(),
                 })
                 .collect(),
         }

@@ -1,7 +1,8 @@
 //! The estimate step (paper eqs. 4–10 and INTERFACES.md §2): from each
 //! actuator's volume and pressure to contact, forces, wrench, deflection,
-//! needle-tip deflection and the alarm. Allocation-free and panic-free on
-//! any input; whatever cannot be trusted is flagged and raises the alarm.
+//! needle-tip deflection, their error bounds ([`crate::bound`]) and the
+//! alarm on the bound. Allocation-free and panic-free on any input;
+//! whatever cannot be trusted is flagged and raises the alarm.
 
 use bitflags::bitflags;
 use nalgebra::Vector4;
@@ -9,7 +10,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::{
     MAX_ACTUATORS, Real, Settings,
+    bound::{self, ActuatorError, TIP_BOUND_Z},
     calibration::{Calibration, CalibrationError},
+    error_model::errors_at,
     geometry::Geometry,
     ldlt::Ldlt4,
 };
@@ -26,16 +29,20 @@ bitflags! {
         const ILL_CONDITIONED = 1 << 2;
         /// A result came out non-finite although every input was valid.
         const NUMERIC_FAULT = 1 << 3;
+        /// The calibration has no error model (it predates them): the
+        /// bounds are unknown, so the alarm cannot judge them.
+        const NO_ERROR_MODEL = 1 << 4;
     }
 }
 
 impl Status {
     /// Each flag with its name in estimate files (`status` column).
-    pub const NAMES: [(Status, &'static str); 4] = [
+    pub const NAMES: [(Status, &'static str); 5] = [
         (Status::SENSOR_FAULT, "sensor_fault"),
         (Status::VOLUME_OUT_OF_RANGE, "volume_out_of_range"),
         (Status::ILL_CONDITIONED, "ill_conditioned"),
         (Status::NUMERIC_FAULT, "numeric_fault"),
+        (Status::NO_ERROR_MODEL, "no_error_model"),
     ];
 }
 
@@ -104,7 +111,18 @@ pub struct Estimate<T: Real> {
     pub deflection: Deflection<T>,
     /// Needle-tip deflection at the target (mm).
     pub tip_mm: T,
-    /// Unsafe tip deflection, or anything flagged in `status`.
+    /// Upper bound on the true tip deflection with 95 % probability,
+    /// one-sided (mm; INTERFACES.md §5.1).
+    pub tip_bound_mm: T,
+    /// The same bound at the settings' `alarm_z`: what the alarm rule and
+    /// its latch hold against the admissible radius (mm).
+    pub alarm_bound_mm: T,
+    /// Standard deviations of the wrench's components.
+    pub wrench_sd: Wrench<T>,
+    /// Standard deviations of the deflection's components.
+    pub deflection_sd: Deflection<T>,
+    /// The alarm bound beyond the admissible radius, or anything flagged
+    /// in `status`.
     pub alarm: bool,
     /// Why the estimate cannot be trusted; empty when it can.
     pub status: Status,
@@ -117,21 +135,39 @@ impl<T: Real> Estimate<T> {
         Self {
             contact: 0,
             forces_mn: [nan; MAX_ACTUATORS],
-            wrench: Wrench {
-                fx_mn: nan,
-                fy_mn: nan,
-                tx_nmm: nan,
-                ty_nmm: nan,
-            },
-            deflection: Deflection {
-                dx_mm: nan,
-                dy_mm: nan,
-                thx_rad: nan,
-                thy_rad: nan,
-            },
+            wrench: Wrench::of([nan; 4]),
+            deflection: Deflection::of([nan; 4]),
             tip_mm: nan,
+            tip_bound_mm: nan,
+            alarm_bound_mm: nan,
+            wrench_sd: Wrench::of([nan; 4]),
+            deflection_sd: Deflection::of([nan; 4]),
             alarm: true,
             status,
+        }
+    }
+}
+
+impl<T: Real> Wrench<T> {
+    /// From `[fx mN, fy mN, tx N·mm, ty N·mm]`.
+    pub fn of([fx_mn, fy_mn, tx_nmm, ty_nmm]: [T; 4]) -> Self {
+        Self {
+            fx_mn,
+            fy_mn,
+            tx_nmm,
+            ty_nmm,
+        }
+    }
+}
+
+impl<T: Real> Deflection<T> {
+    /// From `[dx mm, dy mm, thx rad, thy rad]`.
+    pub fn of([dx_mm, dy_mm, thx_rad, thy_rad]: [T; 4]) -> Self {
+        Self {
+            dx_mm,
+            dy_mm,
+            thx_rad,
+            thy_rad,
         }
     }
 }
@@ -192,22 +228,23 @@ impl<T: Real> Estimator<T> {
         }
     }
 
-    /// One estimate (INTERFACES.md §2).
+    /// One estimate (INTERFACES.md §2) with its error bounds (§5.1).
     pub fn step(&self, settings: &Settings<T>, reading: &Reading<T>) -> Estimate<T> {
         let nan = T::nan();
         let mut status = Status::empty();
         let mut contact = 0u8;
         let mut forces_mn = [nan; MAX_ACTUATORS];
         let mut stiffness = [nan; MAX_ACTUATORS];
+        let mut errors = [ActuatorError::unknown(); MAX_ACTUATORS];
         let [pmin, pmax] = self.calibration.sensor_range_kpa;
         let inputs = reading.volumes_ul.iter().zip(&reading.pressures_kpa);
         let slots = forces_mn.iter_mut().zip(stiffness.iter_mut());
-        for (i, ((a, ((&v, &p), (force, k))), &ambient)) in self
+        for (i, ((a, ((&v, &p), (force, k))), (&ambient, error))) in self
             .calibration
             .actuators
             .iter()
             .zip(inputs.zip(slots))
-            .zip(&self.ambient_kpa)
+            .zip(self.ambient_kpa.iter().zip(errors.iter_mut()))
             .enumerate()
         {
             if !(v.is_finite() && p.is_finite() && p >= pmin && p <= pmax) {
@@ -220,16 +257,37 @@ impl<T: Real> Estimator<T> {
             }
             // eq. 4 and the force transmission
             let p_ext = p - ambient - a.p_int_gauge_kpa.eval(v);
-            let f_raw = a.transmission_mn_per_kpa.eval(v) * p_ext;
+            let transmission = a.transmission_mn_per_kpa.eval(v);
+            let f_raw = transmission * p_ext;
             // eq. 10, with the noise floor as the default threshold
             let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);
-            if f_raw > threshold {
+            let touching = f_raw > threshold;
+            if touching {
                 contact |= 1 << i;
                 *force = f_raw;
             } else {
                 *force = T::zero();
             }
             *k = a.stiffness_n_per_mm.eval(v);
+            // The errors of eq. 4 and of `a`, at this volume.
+            match errors_at(&a.error_model, v) {
+                Some(e) => {
+                    let raw = transmission * transmission * e.noise_kpa2
+                        + p_ext * p_ext * e.transmission
+                        + e.force_mn2;
+                    *error = ActuatorError {
+                        force_mn2: bound::force_variance(touching, f_raw, raw),
+                        // Out of contact the force is 0, offset or not.
+                        shared_mn: if touching {
+                            transmission * e.rest_offset_kpa
+                        } else {
+                            T::zero()
+                        },
+                        stiffness: e.stiffness,
+                    };
+                }
+                None => status |= Status::NO_ERROR_MODEL,
+            }
         }
         let n = self.len();
         let mut estimate = Estimate::unknown(status);
@@ -238,15 +296,22 @@ impl<T: Real> Estimator<T> {
         if status.contains(Status::SENSOR_FAULT) {
             return estimate;
         }
+        let modelled = !status.contains(Status::NO_ERROR_MODEL);
         let milli = T::of(1e-3);
         // eq. 5, in mN and mN·mm
         let w = self.geometry.wrench(forces_mn.get(..n).unwrap_or(&[]));
-        estimate.wrench = Wrench {
-            fx_mn: w[0],
-            fy_mn: w[1],
-            tx_nmm: w[2] * milli,
-            ty_nmm: w[3] * milli,
-        };
+        estimate.wrench = Wrench::of([w[0], w[1], w[2] * milli, w[3] * milli]);
+        let errors = errors.get(..n).unwrap_or(&[]);
+        if modelled {
+            let var_w = bound::wrench_variance(self.geometry.rows(), errors);
+            let micro = T::of(1e-6);
+            estimate.wrench_sd = Wrench::of([
+                var_w[0].sqrt(),
+                var_w[1].sqrt(),
+                (var_w[2] * micro).sqrt(),
+                (var_w[3] * micro).sqrt(),
+            ]);
+        }
         // eqs. 8–9, in N, N·mm, mm and rad
         let k_task = self.geometry.stiffness(stiffness.get(..n).unwrap_or(&[]));
         let solved = Ldlt4::factor(&k_task)
@@ -254,24 +319,33 @@ impl<T: Real> Estimator<T> {
         match solved {
             Some(ldlt) => {
                 let u = ldlt.solve(&(w * milli));
-                estimate.deflection = Deflection {
-                    dx_mm: u[0],
-                    dy_mm: u[1],
-                    thx_rad: u[2],
-                    thy_rad: u[3],
-                };
-                estimate.tip_mm = tip_mm(&u, settings.lever_mm);
+                estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
+                let lever = settings.lever_mm;
+                estimate.tip_mm = tip_mm(&u, lever);
+                if modelled {
+                    let spread = bound::spread(self.geometry.rows(), &ldlt, &u, errors, lever);
+                    let d = spread.deflection;
+                    estimate.deflection_sd =
+                        Deflection::of([d[0].sqrt(), d[1].sqrt(), d[2].sqrt(), d[3].sqrt()]);
+                    let tip = bound::tip_spread(tip_vector_mm(&u, lever), spread.tip);
+                    estimate.tip_bound_mm = tip.bound(T::of(TIP_BOUND_Z));
+                    estimate.alarm_bound_mm = tip.bound(settings.alarm_z);
+                }
             }
             None => status |= Status::ILL_CONDITIONED,
         }
         let forces = forces_mn.get(..n).unwrap_or(&[]);
         let finite = forces.iter().chain(w.iter()).all(|x| x.is_finite());
-        let solved_finite = status.contains(Status::ILL_CONDITIONED) || estimate.tip_mm.is_finite();
+        let solved_finite = status.contains(Status::ILL_CONDITIONED)
+            || (estimate.tip_mm.is_finite()
+                && (!modelled
+                    || (estimate.tip_bound_mm.is_finite() && estimate.alarm_bound_mm.is_finite())));
         if !(finite && solved_finite) {
             status |= Status::NUMERIC_FAULT;
         }
         estimate.status = status;
-        estimate.alarm = !status.is_empty() || !(estimate.tip_mm <= settings.admissible_radius_mm);
+        estimate.alarm =
+            !status.is_empty() || !(estimate.alarm_bound_mm <= settings.admissible_radius_mm);
         estimate
     }
 }

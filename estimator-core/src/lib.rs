@@ -10,7 +10,9 @@
 //! - [`geometry`]: the actuation matrix `H` from each actuator's angle and offset.
 //! - [`curve`]: the functions of volume the calibration is made of.
 //! - [`calibration`]: the per-actuator model and its validation.
+//! - [`error_model`]: what calibration measured of the errors, per loading level.
 //! - [`estimate`]: the step and its status flags.
+//! - [`bound`]: the errors carried through the step to the tip's bound.
 //! - [`settings`]: the contact threshold and the alarm's geometry, checked.
 //! - [`alarm`]: the alarm rule's latch, the same on the device and offline.
 //! - [`zeroing`]: ambient pressure from a recording's zero-volume start.
@@ -19,8 +21,10 @@
 #![deny(missing_docs)]
 
 pub mod alarm;
+pub mod bound;
 pub mod calibration;
 pub mod curve;
+pub mod error_model;
 pub mod estimate;
 pub mod fit;
 pub mod geometry;
@@ -32,6 +36,7 @@ pub mod zeroing;
 pub use alarm::AlarmLatch;
 pub use calibration::{Actuator, Calibration, CalibrationError};
 pub use curve::Curve;
+pub use error_model::ErrorLevel;
 pub use estimate::{
     Deflection, Estimate, Estimator, Reading, Status, Wrench, tip_mm, tip_vector_mm,
 };

@@ -1,5 +1,5 @@
-//! What the operator may change: the contact threshold and the alarm's
-//! geometry. One value, with its defaults and its check here and nowhere
+//! What the operator may change: the contact threshold, the alarm's
+//! geometry and its confidence. One value, with its defaults and its check here and nowhere
 //! else, so that the device, the offline replay and the host's flags agree.
 
 use serde::{Deserialize, Serialize};
@@ -21,6 +21,17 @@ pub struct Settings<T: Real> {
     pub admissible_radius_mm: T,
     /// The alarm falls only with the tip this far inside the radius (mm).
     pub clear_margin_mm: T,
+    /// The alarm's confidence as a one-sided normal quantile: the alarm
+    /// rises when the tip's estimate plus this many of its standard
+    /// deviations (along the tip's direction) crosses the radius. 1.645 is
+    /// 95 %, 3.09 is 99.9 %; 0 puts the alarm nearly on the point estimate.
+    /// Settings written before it existed read as the default.
+    #[serde(default = "default_alarm_z")]
+    pub alarm_z: T,
+}
+
+fn default_alarm_z<T: Real>() -> T {
+    T::of(DEFAULT_ALARM_Z)
 }
 
 /// The default lever: the robot in the middle of a 25 mm ear canal.
@@ -30,6 +41,15 @@ pub const DEFAULT_ADMISSIBLE_RADIUS_MM: f64 = 1.45;
 /// The default clear margin: a few times the tip's noise, so that noise at
 /// the boundary does not make the alarm chatter.
 pub const DEFAULT_CLEAR_MARGIN_MM: f64 = 0.05;
+/// The default alarm confidence: the 95 % bound of the files and the
+/// screen. No unsafe row went without the alarm from z = 0.5 up on the
+/// sample and the robots of `tests/src/robots.rs`; false alarms grow with
+/// z, beyond 2 % of safe rows on 3×-noise robots from z ≈ 2
+/// (`docs/interfaces.md`, "Device settings and the alarm").
+pub const DEFAULT_ALARM_Z: f64 = crate::bound::TIP_BOUND_Z;
+/// The largest alarm confidence accepted: beyond, the normal tails the
+/// bound assumes say nothing any more.
+pub const MAX_ALARM_Z: f64 = 10.0;
 
 impl<T: Real> Default for Settings<T> {
     fn default() -> Self {
@@ -38,6 +58,7 @@ impl<T: Real> Default for Settings<T> {
             lever_mm: T::of(DEFAULT_LEVER_MM),
             admissible_radius_mm: T::of(DEFAULT_ADMISSIBLE_RADIUS_MM),
             clear_margin_mm: T::of(DEFAULT_CLEAR_MARGIN_MM),
+            alarm_z: default_alarm_z(),
         }
     }
 }
@@ -54,6 +75,8 @@ pub enum SettingsError {
     /// The clear margin is not finite, negative, or not below the radius
     /// (the alarm could then never fall).
     ClearMargin,
+    /// The alarm confidence is not finite or outside `0..=MAX_ALARM_Z`.
+    AlarmZ,
 }
 
 impl core::fmt::Display for SettingsError {
@@ -63,6 +86,7 @@ impl core::fmt::Display for SettingsError {
             Self::Lever => "lever must be a finite number ≥ 0 mm",
             Self::Radius => "admissible radius must be a finite number > 0 mm",
             Self::ClearMargin => "alarm clear margin must be ≥ 0 and below the radius",
+            Self::AlarmZ => "alarm z must be a finite number from 0 to 10",
         })
     }
 }
@@ -86,6 +110,10 @@ impl<T: Real> Settings<T> {
         if !(finite_nonneg(margin) && margin < self.admissible_radius_mm) {
             return Err(SettingsError::ClearMargin);
         }
+        let z = self.alarm_z;
+        if !(finite_nonneg(z) && z <= T::of(MAX_ALARM_Z)) {
+            return Err(SettingsError::AlarmZ);
+        }
         Ok(())
     }
 
@@ -96,6 +124,7 @@ impl<T: Real> Settings<T> {
             lever_mm: U::of(self.lever_mm.to_f64()),
             admissible_radius_mm: U::of(self.admissible_radius_mm.to_f64()),
             clear_margin_mm: U::of(self.clear_margin_mm.to_f64()),
+            alarm_z: U::of(self.alarm_z.to_f64()),
         }
     }
 }

@@ -7,6 +7,7 @@ use estimator_core::{
     CalibrationError, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
     calibration::Field,
     curve::CurveError,
+    error_model::ErrorModelError,
     zeroing::{AmbientZeroing, MIN_ZERO_SAMPLES},
 };
 use nalgebra::Vector4;
@@ -90,8 +91,14 @@ fn unsafe_tip_raises_the_alarm() {
     assert!(e.status.is_empty());
     assert!(e.tip_mm > 1.45, "{}", e.tip_mm);
     assert!(e.alarm);
+    // The alarm judges the bound, not the tip: a radius between them alarms.
+    let between = Settings {
+        admissible_radius_mm: 0.5 * (e.tip_mm + e.alarm_bound_mm),
+        ..Settings::default()
+    };
+    assert!(est.step(&between, &reading_for(&est, 300.0, &forces)).alarm);
     let lenient = Settings {
-        admissible_radius_mm: e.tip_mm * 1.01,
+        admissible_radius_mm: e.alarm_bound_mm * 1.01,
         ..Settings::default()
     };
     assert!(!est.step(&lenient, &reading_for(&est, 300.0, &forces)).alarm);
@@ -222,6 +229,27 @@ fn calibration_is_validated() {
         ),
         "{e:?}"
     );
+    assert_eq!(
+        bad(|c| c.actuators[3].error_model[1].pressure_noise_kpa = -0.1),
+        Some(CalibrationError::ErrorModel {
+            actuator: 4,
+            error: ErrorModelError::Value
+        })
+    );
+    assert_eq!(
+        bad(|c| c.actuators[0].error_model[2].p_int_residual_kpa = f64::NAN),
+        Some(CalibrationError::ErrorModel {
+            actuator: 1,
+            error: ErrorModelError::Value
+        })
+    );
+    assert_eq!(
+        bad(|c| c.actuators[5].error_model.swap(0, 1)),
+        Some(CalibrationError::ErrorModel {
+            actuator: 6,
+            error: ErrorModelError::Unordered
+        })
+    );
     // All actuators in one plane cannot resist torques.
     assert_eq!(
         bad(|c| c.actuators.iter_mut().for_each(|a| a.z_mm = 0.0)),
@@ -341,13 +369,25 @@ fn check_flags<T: estimator_core::Real>(
             &e.deflection.thx_rad,
             &e.deflection.thy_rad,
             &e.tip_mm,
+            &e.tip_bound_mm,
+            &e.alarm_bound_mm,
+        ])
+        .chain([
+            &e.wrench_sd.fx_mn,
+            &e.wrench_sd.ty_nmm,
+            &e.deflection_sd.dx_mm,
+            &e.deflection_sd.thy_rad,
         ]);
     for v in values {
         if !v.is_finite() {
             prop_assert!(!e.status.is_empty(), "unflagged non-finite value");
         }
     }
-    prop_assert!(e.alarm || (e.status.is_empty() && e.tip_mm.is_finite()));
+    prop_assert!(e.alarm || (e.status.is_empty() && e.alarm_bound_mm.is_finite()));
+    if e.status.is_empty() {
+        // A bound is never below the estimate it bounds.
+        prop_assert!(e.tip_bound_mm >= e.tip_mm && e.alarm_bound_mm >= e.tip_mm);
+    }
     Ok(())
 }
 

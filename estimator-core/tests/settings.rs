@@ -9,6 +9,7 @@ fn settings(threshold: Option<f32>, lever: f32, radius: f32, margin: f32) -> Set
         lever_mm: lever,
         admissible_radius_mm: radius,
         clear_margin_mm: margin,
+        alarm_z: 3.0,
     }
 }
 
@@ -48,6 +49,33 @@ fn each_bad_setting_is_refused_with_its_reason() {
             "margin {margin}"
         );
     }
+    for z in [-0.5, f32::NAN, f32::INFINITY, 10.5] {
+        let s = Settings {
+            alarm_z: z,
+            ..Settings::default()
+        };
+        assert_eq!(refused(s), SettingsError::AlarmZ, "z {z}");
+    }
+}
+
+#[test]
+fn every_reason_fits_the_devices_refusal() {
+    use estimator_core::SettingsError::*;
+    for e in [Threshold, Lever, Radius, ClearMargin, AlarmZ] {
+        // `SettingsRefused` carries at most 64 bytes of detail.
+        assert!(e.to_string().len() <= 64, "{e}");
+    }
+}
+
+#[test]
+fn the_alarm_confidence_spans_the_point_estimate_to_ten_sigma() {
+    for z in [0.0, 1.645, 10.0] {
+        let s = Settings::<f32> {
+            alarm_z: z,
+            ..Settings::default()
+        };
+        assert_eq!(s.validate(), Ok(()), "z {z}");
+    }
 }
 
 #[test]
@@ -56,4 +84,5 @@ fn cast_keeps_every_value() {
     assert_eq!(s.contact_threshold_mn, Some(12.0));
     assert_eq!((s.lever_mm, s.admissible_radius_mm), (20.0, 2.0));
     assert!((s.clear_margin_mm - 0.3).abs() < 1e-7);
+    assert_eq!(s.alarm_z, 3.0);
 }

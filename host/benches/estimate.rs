@@ -70,7 +70,8 @@ fn estimate(c: &mut Criterion) {
     }
     let calibration = sample("calibration.toml");
     let output = dir.join("otosense-estimates.csv");
-    let summary = run(&calibration, &trial, &output, None, Zero::Off).expect("estimate runs");
+    let settings = estimator_core::Settings::default();
+    let summary = run(&calibration, &trial, &output, &settings, Zero::Off).expect("estimate runs");
     assert_eq!(summary.rows, ROWS as u64);
 
     let mut group = c.benchmark_group("estimate");
@@ -81,7 +82,7 @@ fn estimate(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(8));
     group.bench_function("csv_1m_rows", |b| {
-        b.iter(|| run(&calibration, &trial, &output, None, Zero::Off).expect("estimate runs"))
+        b.iter(|| run(&calibration, &trial, &output, &settings, Zero::Off).expect("estimate runs"))
     });
     group.finish();
 }

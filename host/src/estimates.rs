@@ -1,7 +1,7 @@
 //! The estimates file (INTERFACES.md §3.4): columns and fast row formatting,
 //! shared by `estimate` and the live logger.
 
-use protocol::{EstimateFrame, status::status_names};
+use protocol::{Deflection, EstimateFrame, Wrench, status::status_names};
 
 /// Decimals written per quantity: finer than any sensor resolves.
 const FORCE_DECIMALS: u32 = 3;
@@ -10,7 +10,8 @@ const LENGTH_DECIMALS: u32 = 5;
 const ANGLE_DECIMALS: u32 = 4;
 
 /// The header of an estimates file for `n` actuators, without `t_s` and
-/// without a line ending: `c1..cn, f1_mn..fn_mn, fx_mn, …, alarm, status`.
+/// without a line ending: `c1..cn, f1_mn..fn_mn, fx_mn, …, tip_mm, alarm,
+/// status`, then the bound and the standard deviations (INTERFACES.md §5.1).
 pub fn header_columns(n: usize) -> Vec<String> {
     let mut cols: Vec<String> = (1..=n).map(|i| format!("c{i}")).collect();
     cols.extend((1..=n).map(|i| format!("f{i}_mn")));
@@ -18,6 +19,20 @@ pub fn header_columns(n: usize) -> Vec<String> {
         [
             "fx_mn", "fy_mn", "tx_nmm", "ty_nmm", "dx_mm", "dy_mm", "thx_deg", "thy_deg", "tip_mm",
             "alarm", "status",
+        ]
+        .map(String::from),
+    );
+    cols.extend(
+        [
+            "tip_bound_mm",
+            "fx_sd_mn",
+            "fy_sd_mn",
+            "tx_sd_nmm",
+            "ty_sd_nmm",
+            "dx_sd_mm",
+            "dy_sd_mm",
+            "thx_sd_deg",
+            "thy_sd_deg",
         ]
         .map(String::from),
     );
@@ -95,7 +110,22 @@ pub fn push_row(out: &mut Vec<u8>, frame: &EstimateFrame, n: usize) -> usize {
         out.push(b',');
         push_fixed(out, f64::from(force(i)), FORCE_DECIMALS);
     }
-    let (w, d) = (&frame.wrench, &frame.deflection);
+    push_task(out, &frame.wrench, &frame.deflection);
+    out.push(b',');
+    push_fixed(out, f64::from(frame.tip_mm), LENGTH_DECIMALS);
+    out.push(b',');
+    let alarm_at = out.len();
+    out.extend_from_slice(if frame.alarm { b"1," } else { b"0," });
+    push_status(out, frame.status);
+    out.push(b',');
+    push_fixed(out, f64::from(frame.tip_bound_mm), LENGTH_DECIMALS);
+    push_task(out, &frame.wrench_sd, &frame.deflection_sd);
+    alarm_at
+}
+
+/// The eight cells of a wrench and a deflection (angles in degrees), each
+/// preceded by a comma.
+fn push_task(out: &mut Vec<u8>, w: &Wrench, d: &Deflection) {
     let cells = [
         (w.fx_mn, FORCE_DECIMALS),
         (w.fy_mn, FORCE_DECIMALS),
@@ -105,17 +135,11 @@ pub fn push_row(out: &mut Vec<u8>, frame: &EstimateFrame, n: usize) -> usize {
         (d.dy_mm, LENGTH_DECIMALS),
         (d.thx_rad.to_degrees(), ANGLE_DECIMALS),
         (d.thy_rad.to_degrees(), ANGLE_DECIMALS),
-        (frame.tip_mm, LENGTH_DECIMALS),
     ];
     for (x, decimals) in cells {
         out.push(b',');
         push_fixed(out, f64::from(x), decimals);
     }
-    out.push(b',');
-    let alarm_at = out.len();
-    out.extend_from_slice(if frame.alarm { b"1," } else { b"0," });
-    push_status(out, frame.status);
-    alarm_at
 }
 
 #[cfg(test)]

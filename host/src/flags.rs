@@ -4,7 +4,9 @@
 
 use estimator_core::{
     Settings,
-    settings::{DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_CLEAR_MARGIN_MM, DEFAULT_LEVER_MM},
+    settings::{
+        DEFAULT_ADMISSIBLE_RADIUS_MM, DEFAULT_ALARM_Z, DEFAULT_CLEAR_MARGIN_MM, DEFAULT_LEVER_MM,
+    },
 };
 
 /// The device's settings, with the device's defaults.
@@ -23,6 +25,10 @@ pub struct SettingsArgs {
     /// The alarm falls only with the tip this far inside the radius, mm.
     #[arg(long, value_name = "MM", default_value_t = DEFAULT_CLEAR_MARGIN_MM as f32, allow_negative_numbers = true)]
     pub clear_margin_mm: f32,
+    /// The alarm's confidence: it rises when the tip plus this many of its
+    /// standard deviations crosses the radius (1.645: 95 %, 3.09: 99.9 %).
+    #[arg(long, value_name = "Z", default_value_t = DEFAULT_ALARM_Z as f32, allow_negative_numbers = true)]
+    pub alarm_z: f32,
 }
 
 impl SettingsArgs {
@@ -34,6 +40,7 @@ impl SettingsArgs {
             lever_mm: self.lever_mm,
             admissible_radius_mm: self.admissible_radius_mm,
             clear_margin_mm: self.clear_margin_mm,
+            alarm_z: self.alarm_z,
         };
         settings
             .validate()

@@ -187,8 +187,13 @@ fn bad_calibration(edit: impl Fn(&str) -> String, expect: &str) {
 
 #[test]
 fn truncated_calibration() {
-    bad_calibration(|t| t[..t.len() / 2].to_string(), "cal.toml:");
-    bad_calibration(|t| t[..t.len() / 2].to_string(), "not a valid calibration");
+    // Cut half-way, inside a `key = value` (after its `=`).
+    let truncate = |t: &str| {
+        let half = &t[..t.len() / 2];
+        half.trim_end_matches(|c: char| c != '=').to_string()
+    };
+    bad_calibration(truncate, "cal.toml:");
+    bad_calibration(truncate, "not a valid calibration");
 }
 
 /// Makes actuator 3's transmission negative at its first knot.

@@ -4,6 +4,9 @@
 
 use estimator_core::{Estimate, Reading};
 
+type CoreWrench = estimator_core::Wrench<f32>;
+type CoreDeflection = estimator_core::Deflection<f32>;
+
 use crate::{
     Deflection, EstimateFrame, PerActuator, Wrench,
     status::{Fault, status_word},
@@ -25,7 +28,6 @@ impl EstimateFrame {
         faults: Fault,
         alarm: bool,
     ) -> Self {
-        let (w, d) = (&e.wrench, &e.deflection);
         Self {
             seq: 0,
             t_us: 0,
@@ -33,22 +35,33 @@ impl EstimateFrame {
             pressures_kpa: per_actuator(&reading.pressures_kpa, n),
             contact: e.contact,
             forces_mn: per_actuator(&e.forces_mn, n),
-            wrench: Wrench {
-                fx_mn: w.fx_mn,
-                fy_mn: w.fy_mn,
-                tx_nmm: w.tx_nmm,
-                ty_nmm: w.ty_nmm,
-            },
-            deflection: Deflection {
-                dx_mm: d.dx_mm,
-                dy_mm: d.dy_mm,
-                thx_rad: d.thx_rad,
-                thy_rad: d.thy_rad,
-            },
+            wrench: wrench(&e.wrench),
+            deflection: deflection(&e.deflection),
             tip_mm: e.tip_mm,
+            tip_bound_mm: e.tip_bound_mm,
+            wrench_sd: wrench(&e.wrench_sd),
+            deflection_sd: deflection(&e.deflection_sd),
             alarm,
             status: status_word(e.status, faults),
             frames_dropped: 0,
         }
+    }
+}
+
+fn wrench(w: &CoreWrench) -> Wrench {
+    Wrench {
+        fx_mn: w.fx_mn,
+        fy_mn: w.fy_mn,
+        tx_nmm: w.tx_nmm,
+        ty_nmm: w.ty_nmm,
+    }
+}
+
+fn deflection(d: &CoreDeflection) -> Deflection {
+    Deflection {
+        dx_mm: d.dx_mm,
+        dy_mm: d.dy_mm,
+        thx_rad: d.thx_rad,
+        thy_rad: d.thy_rad,
     }
 }

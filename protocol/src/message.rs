@@ -186,7 +186,14 @@ pub struct EstimateFrame {
     pub deflection: Deflection,
     /// Needle-tip deflection at the target, mm.
     pub tip_mm: f32,
-    /// The alarm output: tip beyond the admissible radius, or estimate not trusted.
+    /// The bound the true tip stays below with 95 % probability (one-sided), mm.
+    pub tip_bound_mm: f32,
+    /// Standard deviations of the wrench's components (same units).
+    pub wrench_sd: Wrench,
+    /// Standard deviations of the deflection's components (same units).
+    pub deflection_sd: Deflection,
+    /// The alarm output: the tip's bound at the settings' confidence beyond
+    /// the admissible radius, or the estimate not trusted.
     pub alarm: bool,
     /// Flags: bits 0..15 from the estimator, 16..31 device faults. Their
     /// meanings belong to the estimator and firmware; the protocol only carries them.

@@ -94,13 +94,25 @@ const fn vec(n: usize, item: usize) -> usize {
 const PER_ACTUATOR: usize = vec(MAX_ACTUATORS, F32);
 const WRENCH: usize = 4 * F32;
 const DEFLECTION: usize = 4 * F32;
-const SETTINGS: usize = (TAG + F32) + 3 * F32;
+const SETTINGS: usize = (TAG + F32) + 4 * F32;
 /// `InvalidCalibration(String<64>)`, the longest reason.
 const REFUSE_REASON: usize = TAG + vec(REFUSE_DETAIL_MAX, U8);
 
 const HELLO: usize = TAG + U16 + vec(FIRMWARE_VERSION_MAX, U8) + U32 + U8;
-const ESTIMATE: usize =
-    TAG + U32 + U64 + 3 * PER_ACTUATOR + U8 + WRENCH + DEFLECTION + F32 + BOOL + U32 + U32;
+const ESTIMATE: usize = TAG
+    + U32
+    + U64
+    + 3 * PER_ACTUATOR
+    + U8
+    + WRENCH
+    + DEFLECTION
+    + F32
+    + F32
+    + WRENCH
+    + DEFLECTION
+    + BOOL
+    + U32
+    + U32;
 const FAULT: usize = TAG + U64 + 3 * U32;
 const LOG: usize = TAG + U64 + TAG + vec(LOG_TEXT_MAX, U8);
 const CAL_ACK: usize = TAG + U32;

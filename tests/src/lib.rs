@@ -46,8 +46,7 @@ pub fn estimate_and_evaluate(
     };
     estimate::run(calibration, &input, &output, &settings, zero).expect("estimate");
     let geometry = estimator_core::Geometry::paper();
-    let lever_mm = f64::from(settings.lever_mm);
-    evaluate::evaluate(&output, &input, &geometry, lever_mm).expect("evaluate")
+    evaluate::evaluate(&output, &input, &geometry, &settings).expect("evaluate")
 }
 
 /// The `otosense` binary of this build (built first if it is not there:
@@ -75,3 +74,5 @@ pub fn otosense_bin() -> PathBuf {
     assert!(status.success(), "cargo build -p host failed");
     bin
 }
+
+pub mod robots;

@@ -67,6 +67,7 @@ fn oracle(project: &Calibration<f64>) -> Calibration<f64> {
                     p_int_gauge_kpa: through(&v, &numbers(&a["p_int_gauge_kpa"])),
                     transmission_mn_per_kpa: through(&v, &numbers(&a["transmission_mn_per_kpa"])),
                     stiffness_n_per_mm: through(&v, &numbers(&a["stiffness_n_per_mm"])),
+                    error_model: ours.error_model.clone(),
                 }
             })
             .collect(),
@@ -164,6 +165,8 @@ fn plain() -> Calibration<f64> {
             p_int_gauge_kpa: gauge,
             transmission_mn_per_kpa: quadratic(polyfit2(&v, &a), 0.0, vmax),
             stiffness_n_per_mm: quadratic(polyfit2(&v, &k), 0.0, vmax),
+            // The paper has no error model.
+            error_model: heapless::Vec::new(),
         });
     }
     Calibration {

@@ -429,6 +429,7 @@ fn calibration_upload_and_settings() {
             lever_mm: 10.0,
             admissible_radius_mm: 1.2,
             clear_margin_mm: 0.1,
+            alarm_z: 3.0,
         }),
     );
     send(
@@ -438,6 +439,7 @@ fn calibration_upload_and_settings() {
             lever_mm: 10.0,
             admissible_radius_mm: 1.2,
             clear_margin_mm: 0.1,
+            alarm_z: 3.0,
         }),
     );
     send(&host, &HostMessage::Ping { nonce: 42 });

@@ -383,14 +383,14 @@ fn a_device_restart_is_warned_and_the_calibration_uploaded_again() {
         "{said}"
     );
     assert_eq!(
-        count("WARNING: the calibration in use changed from 12345678 to f015e2b9"),
+        count("WARNING: the calibration in use changed from 12345678 to 0c1ffa1e"),
         1,
         "{said}"
     );
     let summary = said.lines().rfind(|l| l.starts_with("monitor: ")).unwrap();
     assert!(summary.contains("1 device restarts"), "{summary}");
     assert!(
-        summary.contains("calibration changed from 12345678 to f015e2b9"),
+        summary.contains("calibration changed from 12345678 to 0c1ffa1e"),
         "{summary}"
     );
     // The log shows the restart: seq starts again from 0.

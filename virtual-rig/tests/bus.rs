@@ -9,7 +9,9 @@ use std::{
 };
 
 use embedded_hal::i2c::I2c;
-use estimator_core::{Actuator, Calibration, Curve, Estimator, calibration::CALIBRATION_VERSION};
+use estimator_core::{
+    Actuator, Calibration, Curve, ErrorLevel, Estimator, calibration::CALIBRATION_VERSION,
+};
 use firmware::{
     Clock,
     lpi2c::Lpi2cError,
@@ -39,6 +41,17 @@ fn actuator(i: usize) -> Actuator<f64> {
         p_int_gauge_kpa: Curve::constant(0.0, 0.0),
         transmission_mn_per_kpa: Curve::constant(285.0, 50.0),
         stiffness_n_per_mm: Curve::constant(285.0, 0.4),
+        // The script's noise, as calibration would find it.
+        error_model: std::iter::once(ErrorLevel {
+            volume_ul: 475.0,
+            pressure_noise_kpa: 0.1,
+            p_int_residual_kpa: 0.0,
+            hysteresis_kpa: 0.0,
+            force_residual_mn: 0.0,
+            transmission_sd_mn_per_kpa: 0.5,
+            stiffness_sd_n_per_mm: 0.004,
+        })
+        .collect(),
     }
 }
 

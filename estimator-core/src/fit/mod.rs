@@ -15,13 +15,24 @@
 //! - the contact noise floor: the 99th percentile of the free-inflation
 //!   residuals (noise and hysteresis), times the largest `a` in range: the
 //!   force that a free membrane reads at the 99th percentile.
+//! - `a` is the slope of force against a noisy pressure: plain least
+//!   squares would flatten it by `σ²/var(P)` (a few % on a soft, noisy
+//!   actuator), so the slope is corrected for the level's measured noise
+//!   (errors in variables).
+//! - the error model, per level ([`crate::error_model`]): the pressure and
+//!   reference-force noise from second differences, `P_int`'s residual at
+//!   rest from the force fit's intercept, the force fit's residual beyond
+//!   noise, the sampling error of `a` and `k` and what interpolating them
+//!   between levels misses (each level left out in turn), the stiffness
+//!   fit's residual as an error of `k`, and the free sweeps' hysteresis.
 //!
 //! Fitting streams over the samples; it allocates nothing.
 
+mod errors;
 mod line;
 mod spline;
 
-pub use line::LineFit;
+pub use line::{Line, LineFit};
 pub use spline::{Spline, SplineFit};
 
 use heapless::Vec;
@@ -122,10 +133,31 @@ pub struct FitReport {
     pub cross_validation: Vec<(usize, f64), { SEGMENT_CANDIDATES.len() }>,
     /// Segments chosen for `P_int`.
     pub segments: usize,
-    /// Per loading level: volume (µL), `a` (mN/kPa), `k` (N/mm).
-    pub levels: Vec<(f64, f64, f64), MAX_LEVELS>,
+    /// Per loading level, by volume: what it shows.
+    pub levels: Vec<Level, MAX_LEVELS>,
     /// 99th percentile of |free-inflation residual| (kPa).
     pub residual_q99_kpa: f64,
+}
+
+/// What one loading level shows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Level {
+    /// The level's mean volume (µL).
+    pub volume_ul: f64,
+    /// `a` (mN/kPa), corrected for the pressure's noise.
+    pub transmission_mn_per_kpa: f64,
+    /// Sampling variance of `a` ((mN/kPa)²).
+    pub transmission_variance: f64,
+    /// `k` (N/mm).
+    pub stiffness_n_per_mm: f64,
+    /// Variance of `k` ((N/mm)²): sampling and the fit's residual structure.
+    pub stiffness_variance: f64,
+    /// White pressure noise (kPa, SD).
+    pub pressure_noise_kpa: f64,
+    /// `P_int` at rest minus the fitted curve (kPa).
+    pub p_int_residual_kpa: f64,
+    /// The force fit's residual structure beyond noise (mN, RMS).
+    pub force_residual_mn: f64,
 }
 
 /// Fits one actuator at angle `phi_deg` and offset `z_mm`.
@@ -157,10 +189,10 @@ pub fn fit_actuator(
         NOISE_QUANTILE,
     );
 
-    let levels = fit_levels(loading, &p_int_gauge_kpa, max_volume_ul)?;
-    let xs: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.0).collect();
-    let a: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.1).collect();
-    let k: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.2).collect();
+    let levels = fit_levels(loading, ambient_kpa, &p_int_gauge_kpa, max_volume_ul)?;
+    let xs: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.volume_ul).collect();
+    let a: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.transmission_mn_per_kpa).collect();
+    let k: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.stiffness_n_per_mm).collect();
     let transmission = Curve::pchip(&xs, &a).map_err(|_| FitError::TooManyLevels)?;
     let stiffness = Curve::pchip(&xs, &k).map_err(|_| FitError::TooManyLevels)?;
     let lo = xs.first().copied().unwrap_or(0.0);
@@ -177,6 +209,7 @@ pub fn fit_actuator(
         p_int_gauge_kpa,
         transmission_mn_per_kpa: transmission,
         stiffness_n_per_mm: stiffness,
+        error_model: errors::error_model(&levels, inflation, &spline, max_volume_ul),
     };
     let report = FitReport {
         sweeps,
@@ -283,54 +316,155 @@ fn folds(inflation: &[InflationSample], max_volume_ul: f64) -> (impl Fn(usize) -
     (fold, sweeps)
 }
 
-/// Per loading level: its mean volume, `a` and `k`, sorted by volume.
+/// One loading level while it is fitted.
+#[derive(Debug, Clone, Copy, Default)]
+struct Group {
+    /// Volume of its first sample, which the others must be near (µL).
+    first_ul: f64,
+    volume_sum_ul: f64,
+    /// Force (mN) against the pressure above `P_int` (kPa).
+    transmission: LineFit,
+    /// Force (N) against compression (mm).
+    stiffness: LineFit,
+    compression_mm: [f64; 2],
+}
+
+/// Bins of compression over which the fits' residuals are averaged: the
+/// noise averages out of a bin, a departure from the line does not.
+const RESIDUAL_BINS: usize = 8;
+
+/// Per loading level what it shows, sorted by volume.
 fn fit_levels(
     loading: &[LoadingSample],
+    ambient_kpa: f64,
     p_int_gauge_kpa: &Curve<f64>,
     max_volume_ul: f64,
-) -> Result<Vec<(f64, f64, f64), MAX_LEVELS>, FitError> {
+) -> Result<Vec<Level, MAX_LEVELS>, FitError> {
     if loading.is_empty() {
         return Err(FitError::NoLoading);
     }
-    // (first volume, volume sum, a fit, k fit)
-    let mut groups: Vec<(f64, f64, LineFit, LineFit), MAX_LEVELS> = Vec::new();
+    let mut groups: Vec<Group, MAX_LEVELS> = Vec::new();
     let tol = LEVEL_TOLERANCE * max_volume_ul;
+    let group_of =
+        |groups: &[Group], v: f64| groups.iter().position(|g| (g.first_ul - v).abs() <= tol);
+    // Against the pressure above P_int: the intercept is P_int's residual
+    // at rest (times a), and does not tilt the slope.
+    let p_ext =
+        |s: &LoadingSample| s.pressure_kpa - ambient_kpa - p_int_gauge_kpa.eval(s.volume_ul);
     for (i, s) in loading.iter().enumerate() {
         let values = [s.volume_ul, s.pressure_kpa, s.force_mn, s.compression_mm];
         if !values.iter().all(|x| x.is_finite()) {
             return Err(FitError::NonFinite(i));
         }
-        let index = match groups.iter().position(|g| (g.0 - s.volume_ul).abs() <= tol) {
+        let index = match group_of(&groups, s.volume_ul) {
             Some(index) => index,
             None => {
-                let new = (s.volume_ul, 0.0, LineFit::default(), LineFit::default());
+                let new = Group {
+                    first_ul: s.volume_ul,
+                    compression_mm: [s.compression_mm; 2],
+                    ..Group::default()
+                };
                 groups.push(new).map_err(|_| FitError::TooManyLevels)?;
                 groups.len() - 1
             }
         };
         if let Some(g) = groups.get_mut(index) {
-            g.1 += s.volume_ul;
-            // Against the pressure above P_int, so the intercept is a bias of P_int.
-            let p_ext = s.pressure_kpa - p_int_gauge_kpa.eval(s.volume_ul);
-            g.2.add(p_ext, s.force_mn);
-            g.3.add(s.compression_mm, s.force_mn * 1e-3);
+            g.volume_sum_ul += s.volume_ul;
+            g.transmission.add(p_ext(s), s.force_mn);
+            g.stiffness.add(s.compression_mm, s.force_mn * 1e-3);
+            let [lo, hi] = &mut g.compression_mm;
+            *lo = lo.min(s.compression_mm);
+            *hi = hi.max(s.compression_mm);
         }
     }
-    let mut levels: Vec<(f64, f64, f64), MAX_LEVELS> = Vec::new();
-    for (_, sum, a_fit, k_fit) in &groups {
-        let volume_ul = sum / a_fit.count() as f64;
-        let (Some(a), Some(k)) = (a_fit.slope(), k_fit.slope()) else {
+    let mut fitted: Vec<(Level, Line, Line), MAX_LEVELS> = Vec::new();
+    for (g, group) in groups.iter().enumerate() {
+        let volume_ul = group.volume_sum_ul / group.transmission.count() as f64;
+        // Consecutive samples of this level: their second differences are noise.
+        let triples = loading
+            .windows(3)
+            .filter(|w| w.iter().all(|s| group_of(&groups, s.volume_ul) == Some(g)));
+        let pressure_noise_kpa = errors::white_noise_sd(
+            triples
+                .clone()
+                .map(|w| w[0].pressure_kpa - 2.0 * w[1].pressure_kpa + w[2].pressure_kpa),
+        );
+        let noise_p2 = pressure_noise_kpa * pressure_noise_kpa;
+        let (Some(a), Some(k)) = (group.transmission.line(noise_p2), group.stiffness.line(0.0))
+        else {
             return Err(FitError::DegenerateLevel { volume_ul });
         };
-        for slope in [a, k] {
+        for slope in [a.slope, k.slope] {
             if !(slope > 0.0) {
                 return Err(FitError::NonPositive { volume_ul, slope });
             }
         }
-        let _ = levels.push((volume_ul, a, k));
+        let level = Level {
+            volume_ul,
+            transmission_mn_per_kpa: a.slope,
+            transmission_variance: a.slope_variance,
+            stiffness_n_per_mm: k.slope,
+            stiffness_variance: k.slope_variance,
+            pressure_noise_kpa,
+            p_int_residual_kpa: -a.intercept / a.slope,
+            force_residual_mn: 0.0,
+        };
+        let _ = fitted.push((level, a, k));
     }
-    levels.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+    // Each fit's residual, averaged per bin of compression: what is left
+    // beyond noise is the fit's misfit.
+    let mut bins = [[(0.0f64, 0.0f64, 0.0f64); RESIDUAL_BINS]; MAX_LEVELS];
+    for s in loading {
+        let Some(g) = group_of(&groups, s.volume_ul) else {
+            continue;
+        };
+        let (Some(group), Some((_, a, k)), Some(level_bins)) =
+            (groups.get(g), fitted.get(g), bins.get_mut(g))
+        else {
+            continue;
+        };
+        let [lo, hi] = group.compression_mm;
+        let at = (s.compression_mm - lo) / (hi - lo).max(f64::MIN_POSITIVE);
+        let b = ((at * RESIDUAL_BINS as f64) as usize).min(RESIDUAL_BINS - 1);
+        if let Some(bin) = level_bins.get_mut(b) {
+            bin.0 += s.force_mn - a.slope * p_ext(s) - a.intercept;
+            bin.1 += s.force_mn * 1e-3 - k.slope * s.compression_mm - k.intercept;
+            bin.2 += 1.0;
+        }
+    }
+    let mut levels: Vec<Level, MAX_LEVELS> = Vec::new();
+    for ((mut level, a, k), level_bins) in fitted.into_iter().zip(&bins) {
+        let force_misfit = misfit(level_bins, a.residual_variance, |b| b.0);
+        let k_misfit = misfit(level_bins, k.residual_variance, |b| b.1);
+        level.force_residual_mn = force_misfit;
+        // As the error of k that would leave such a residual over the
+        // compressions' spread.
+        let k_misfit_slope = k_misfit / libm::sqrt(k.spread_x);
+        level.stiffness_variance += k_misfit_slope * k_misfit_slope;
+        let _ = levels.push(level);
+    }
+    levels.sort_unstable_by(|x, y| x.volume_ul.total_cmp(&y.volume_ul));
     Ok(levels)
+}
+
+/// The RMS of a fit's residual structure from its per-bin sums: the
+/// squared bin means, less what noise of variance `residual_variance`
+/// puts into them, weighted by the bins' samples.
+fn misfit(
+    bins: &[(f64, f64, f64); RESIDUAL_BINS],
+    residual_variance: f64,
+    sum: impl Fn(&(f64, f64, f64)) -> f64,
+) -> f64 {
+    let (mut weighted, mut total) = (0.0, 0.0);
+    for b in bins.iter().filter(|b| b.2 > 0.0) {
+        let mean = sum(b) / b.2;
+        weighted += b.2 * mean * mean - residual_variance;
+        total += b.2;
+    }
+    if !(total > 0.0) {
+        return 0.0;
+    }
+    libm::sqrt((weighted / total).max(0.0))
 }
 
 /// The `q` quantile of `|x|` by a fixed histogram: two passes, no buffer,

@@ -3,7 +3,10 @@
 
 #![allow(dead_code)]
 
-use estimator_core::{Actuator, Calibration, Curve, calibration::CALIBRATION_VERSION};
+use estimator_core::{
+    Actuator, Calibration, Curve, ErrorLevel, calibration::CALIBRATION_VERSION,
+    error_model::MAX_ERROR_LEVELS,
+};
 
 /// `y = c0 + c1 x + c2 x² + c3 x³` as an exact two-knot Hermite curve on `[x0, x1]`.
 pub fn cubic(x0: f64, x1: f64, c: [f64; 4]) -> Curve<f64> {
@@ -28,7 +31,25 @@ pub fn actuator(phi_deg: f64, z_mm: f64, k_scale: f64) -> Actuator<f64> {
         p_int_gauge_kpa: cubic(0.0, 760.0, [0.0, 0.08, -1.0e-4, 5.0e-8]),
         transmission_mn_per_kpa: cubic(285.0, 665.0, [80.0, -0.06, 0.0, 0.0]),
         stiffness_n_per_mm: cubic(285.0, 665.0, [0.0, k_scale * 1.0e-3, 0.0, 0.0]),
+        error_model: error_model(0.1),
     }
+}
+
+/// Errors as a calibration might measure them: `noise_kpa` of pressure
+/// noise, small residuals, `a` known to 1 % and `k` to 0.5 %, at three levels.
+pub fn error_model(noise_kpa: f64) -> heapless::Vec<ErrorLevel<f64>, MAX_ERROR_LEVELS> {
+    [285.0, 475.0, 665.0]
+        .into_iter()
+        .map(|v| ErrorLevel {
+            volume_ul: v,
+            pressure_noise_kpa: noise_kpa,
+            p_int_residual_kpa: 0.01,
+            hysteresis_kpa: 0.3,
+            force_residual_mn: 1.0,
+            transmission_sd_mn_per_kpa: 0.01 * (80.0 - 0.06 * v),
+            stiffness_sd_n_per_mm: 0.005 * 1.0e-3 * v,
+        })
+        .collect()
 }
 
 /// The paper's geometry with synthetic curves.

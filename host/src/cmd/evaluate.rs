@@ -2,7 +2,7 @@
 
 use std::{collections::BTreeMap, io::Write, path::Path};
 
-use estimator_core::{Geometry, Settings};
+use estimator_core::{AlarmLatch, Geometry, Settings};
 use nalgebra::Vector4;
 use serde::Serialize;
 
@@ -35,6 +35,34 @@ pub struct TipError {
     pub max: f64,
 }
 
+/// How well the tip bound holds against the reference tip.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BoundCheck {
+    /// Share of rows whose reference tip is at or below the bound (0..1).
+    pub coverage: f64,
+    /// Mean of the bound minus the estimated tip (mm).
+    pub mean_margin_mm: f64,
+    /// Rows with a bound and a reference tip.
+    pub rows: usize,
+}
+
+/// An alarm against the reference tip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct AlarmCheck {
+    /// Rows whose reference tip is beyond the admissible radius.
+    pub unsafe_rows: usize,
+    /// Of those, rows with the alarm down.
+    pub missed: usize,
+    /// Rows whose reference tip is [`FALSE_ALARM_INSIDE_MM`] or more inside the radius.
+    pub inside_rows: usize,
+    /// Of those, rows with the alarm up.
+    pub false_alarms: usize,
+}
+
+/// A row counts towards false alarms when its reference tip is this far
+/// inside the admissible radius or more (mm).
+pub const FALSE_ALARM_INSIDE_MM: f64 = 0.25;
+
 /// Everything `evaluate` reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Evaluation {
@@ -47,6 +75,17 @@ pub struct Evaluation {
     /// Tip deflection error, where the reference has a deflection.
     #[serde(rename = "tip_mm", skip_serializing_if = "Option::is_none")]
     pub tip: Option<TipError>,
+    /// The tip bound against the reference tip, where both exist.
+    #[serde(rename = "tip_bound_mm", skip_serializing_if = "Option::is_none")]
+    pub bound: Option<BoundCheck>,
+    /// The estimates' `alarm` (the device's rule on the bound, latched)
+    /// against the reference tip.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alarm: Option<AlarmCheck>,
+    /// The point-estimate alarm (`tip_mm` beyond the radius, or a flag),
+    /// through the same latch, on the same rows: for comparison.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub point_alarm: Option<AlarmCheck>,
     /// Actuator forces are eq. 6's split of the reference wrench.
     #[serde(skip)]
     pub forces_from_wrench: bool,
@@ -185,15 +224,99 @@ fn errors(e: &[Option<f64>], r: &[Option<f64>]) -> Vec<f64> {
         .collect()
 }
 
+/// The share of rows whose reference tip is under the bound, and the mean
+/// margin of the bound over the estimate; `None` without a bound column.
+fn check_bound(
+    pair: &Pair<'_>,
+    reference_tip: &[Option<f64>],
+    tip: &[Option<f64>],
+) -> Result<Option<BoundCheck>> {
+    let Some(bound) = pair.column(&pair.est, "tip_bound_mm")? else {
+        return Ok(None);
+    };
+    let (mut rows, mut covered, mut margin) = (0usize, 0usize, 0.0);
+    for ((b, r), t) in bound.iter().zip(reference_tip).zip(tip) {
+        if let (Some(b), Some(r), Some(t)) = (b, r, t) {
+            rows += 1;
+            covered += usize::from(r <= b);
+            margin += b - t;
+        }
+    }
+    Ok((rows > 0).then(|| BoundCheck {
+        coverage: covered as f64 / rows as f64,
+        mean_margin_mm: margin / rows as f64,
+        rows,
+    }))
+}
+
+/// Counts missed and false alarms of `alarm` against the reference tip.
+fn check_alarm(alarm: &[bool], reference_tip: &[Option<f64>], radius_mm: f64) -> AlarmCheck {
+    let mut c = AlarmCheck {
+        unsafe_rows: 0,
+        missed: 0,
+        inside_rows: 0,
+        false_alarms: 0,
+    };
+    for (&a, r) in alarm.iter().zip(reference_tip) {
+        let Some(r) = *r else { continue };
+        if r > radius_mm {
+            c.unsafe_rows += 1;
+            c.missed += usize::from(!a);
+        }
+        if r <= radius_mm - FALSE_ALARM_INSIDE_MM {
+            c.inside_rows += 1;
+            c.false_alarms += usize::from(a);
+        }
+    }
+    c
+}
+
+/// The estimates' `alarm` column, and the point-estimate alarm replayed:
+/// every row whose `tip_mm` is beyond the radius, empty, or flagged in
+/// `status`, through the device's latch held against `tip_mm`.
+fn alarms(
+    pair: &Pair<'_>,
+    tip: &[Option<f64>],
+    settings: &Settings<f32>,
+) -> Result<(Vec<bool>, Vec<bool>)> {
+    let alarm: Vec<bool> = pair
+        .estimated("alarm")?
+        .iter()
+        .map(|a| a.is_none_or(|a| a > 0.5))
+        .collect();
+    let status = pair.est.header.require("status")?;
+    let mut latch = AlarmLatch::default();
+    let mut point = Vec::with_capacity(pair.rows);
+    for (row, t) in tip.iter().enumerate() {
+        let (line, record) = &pair.est.rows[row];
+        let text = std::str::from_utf8(record.get(status).unwrap_or_default()).unwrap_or("?");
+        let word = protocol::status::parse_status_names(text).ok_or_else(|| {
+            let message = format!("'{text}' is not a status (ok, or flags joined by ';')");
+            Error::input(
+                pair.estimates,
+                Some(*line),
+                Some(status as u64 + 1),
+                message,
+            )
+        })?;
+        let tip_mm = t.map_or(f32::NAN, |t| t as f32);
+        let verdict = word != 0 || !(tip_mm <= settings.admissible_radius_mm);
+        point.push(latch.update(verdict, tip_mm, settings));
+    }
+    Ok((alarm, point))
+}
+
 /// Compares `estimates` with `reference` row by row; `geometry` splits a
-/// reference wrench into actuator forces when the reference has none, and
-/// the reference tip takes `lever_mm`.
+/// reference wrench into actuator forces when the reference has none, the
+/// reference tip takes the settings' lever, and the alarms are judged
+/// against their radius.
 pub fn evaluate(
     estimates: &Path,
     reference: &Path,
     geometry: &Geometry<f64>,
-    lever_mm: f64,
+    settings: &Settings<f32>,
 ) -> Result<Evaluation> {
+    let lever_mm = f64::from(settings.lever_mm);
     let pair = Pair::read(estimates, reference)?;
     let mut quantities = BTreeMap::new();
     let (reference_forces, direct) = pair.reference_forces(geometry)?;
@@ -218,22 +341,29 @@ pub fn evaluate(
             quantities.insert(q.to_string(), stats(&e));
         }
     }
-    let tip = match pair.refr.tip_from_deflection(lever_mm)? {
-        Some(reference) => {
-            let e = errors(&pair.estimated("tip_mm")?, &reference);
-            let s = stats(&e);
-            Some(TipError {
-                mae: s.mae,
-                sd: s.sd,
-                max: e.iter().copied().fold(0.0, f64::max),
-            })
-        }
-        None => None,
-    };
+    let (mut tip, mut bound, mut alarm, mut point_alarm) = (None, None, None, None);
+    if let Some(reference) = pair.refr.tip_from_deflection(lever_mm)? {
+        let estimated = pair.estimated("tip_mm")?;
+        let e = errors(&estimated, &reference);
+        let s = stats(&e);
+        tip = Some(TipError {
+            mae: s.mae,
+            sd: s.sd,
+            max: e.iter().copied().fold(0.0, f64::max),
+        });
+        bound = check_bound(&pair, &reference, &estimated)?;
+        let (device, point) = alarms(&pair, &estimated, settings)?;
+        let radius = f64::from(settings.admissible_radius_mm);
+        alarm = Some(check_alarm(&device, &reference, radius));
+        point_alarm = Some(check_alarm(&point, &reference, radius));
+    }
     Ok(Evaluation {
         quantities,
         contact_accuracy: (direct && total > 0).then(|| right as f64 / total as f64),
         tip,
+        bound,
+        alarm,
+        point_alarm,
         forces_from_wrench: !direct,
         rows: pair.rows,
     })
@@ -252,12 +382,7 @@ pub fn run(
         Some(path) => calfile::read(path)?.geometry().clone(),
         None => Geometry::paper(),
     };
-    let e = evaluate(
-        estimates,
-        reference,
-        &geometry,
-        f64::from(settings.lever_mm),
-    )?;
+    let e = evaluate(estimates, reference, &geometry, settings)?;
     // A closed stdout (`| head`) is not this command's failure.
     let _ = if json {
         writeln!(
@@ -288,6 +413,27 @@ pub fn render(e: &Evaluation) -> String {
             "{:<10} {:>12.4} {:>12.4}  max {:.4}\n",
             "tip_mm", t.mae, t.sd, t.max
         );
+    }
+    if let Some(b) = &e.bound {
+        s += &format!(
+            "tip bound  coverage {:.2} %, mean margin {:.4} mm over {} rows\n",
+            b.coverage * 100.0,
+            b.mean_margin_mm,
+            b.rows
+        );
+    }
+    for (name, check) in [("alarm", &e.alarm), ("point alarm", &e.point_alarm)] {
+        if let Some(c) = check {
+            let share = c.false_alarms as f64 / c.inside_rows.max(1) as f64;
+            s += &format!(
+                "{name:<11} missed {} of {} unsafe rows, false {} of {} rows {FALSE_ALARM_INSIDE_MM} mm inside ({:.2} %)\n",
+                c.missed,
+                c.unsafe_rows,
+                c.false_alarms,
+                c.inside_rows,
+                share * 100.0
+            );
+        }
     }
     if let Some(a) = e.contact_accuracy {
         s += &format!("contact accuracy {:.2} %\n", a * 100.0);

@@ -34,11 +34,12 @@ pub fn run(settings: &Settings, port: Option<&str>, baud: u32) -> Result<()> {
             let _ = writeln!(
                 std::io::stdout(),
                 "settings in use on {}: contact threshold {threshold}, lever {} mm, \
-                 admissible radius {} mm, alarm clear margin {} mm ({:.2} s)",
+                 admissible radius {} mm, alarm clear margin {} mm, alarm z {} ({:.2} s)",
                 device.path(),
                 settings.lever_mm,
                 settings.admissible_radius_mm,
                 settings.clear_margin_mm,
+                settings.alarm_z,
                 started.elapsed().as_secs_f64()
             );
             Ok(())

@@ -38,13 +38,14 @@ fn the_device_gets_the_flags_and_unset_ones_at_their_defaults() {
             lever_mm: 9.0,
             admissible_radius_mm: 1.45,
             clear_margin_mm: 0.05,
+            alarm_z: estimator_core::settings::DEFAULT_ALARM_Z as f32,
         }
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.starts_with(&format!(
             "settings in use on {}: contact threshold 20 mN, lever 9 mm, admissible radius \
-             1.45 mm, alarm clear margin 0.05 mm (",
+             1.45 mm, alarm clear margin 0.05 mm, alarm z 1.6448536 (",
             device.path
         )),
         "{stdout}"

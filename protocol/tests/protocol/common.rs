@@ -43,6 +43,19 @@ pub fn estimate_6() -> EstimateFrame {
             thy_rad: -0.002,
         },
         tip_mm: 0.52,
+        tip_bound_mm: 0.61,
+        wrench_sd: Wrench {
+            fx_mn: 6.5,
+            fy_mn: 5.75,
+            tx_nmm: 0.0625,
+            ty_nmm: 0.03,
+        },
+        deflection_sd: Deflection {
+            dx_mm: 0.004,
+            dy_mm: 0.005,
+            thx_rad: 0.0002,
+            thy_rad: 0.0003,
+        },
         alarm: false,
         status: 0,
         frames_dropped: 3,
@@ -55,6 +68,7 @@ pub fn settings() -> Settings {
         lever_mm: 12.5,
         admissible_radius_mm: 1.45,
         clear_margin_mm: 0.1,
+        alarm_z: 3.0,
     }
 }
 
@@ -205,6 +219,19 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
                 thy_rad: BUSY,
             },
             tip_mm: BUSY,
+            tip_bound_mm: BUSY,
+            wrench_sd: Wrench {
+                fx_mn: BUSY,
+                fy_mn: BUSY,
+                tx_nmm: BUSY,
+                ty_nmm: BUSY,
+            },
+            deflection_sd: Deflection {
+                dx_mm: BUSY,
+                dy_mm: BUSY,
+                thx_rad: BUSY,
+                thy_rad: BUSY,
+            },
             alarm: true,
             status: u32::MAX,
             frames_dropped: u32::MAX,
@@ -236,6 +263,7 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
                 lever_mm: BUSY,
                 admissible_radius_mm: BUSY,
                 clear_margin_mm: BUSY,
+                alarm_z: BUSY,
             },
             calibration_id: u32::MAX,
             calibration_source: CalibrationSource::Uploaded,
@@ -259,6 +287,7 @@ pub fn largest_host_messages() -> std::vec::Vec<HostMessage> {
             lever_mm: BUSY,
             admissible_radius_mm: BUSY,
             clear_margin_mm: BUSY,
+            alarm_z: BUSY,
         }),
         HostMessage::CalibrationBegin {
             total_len: u32::MAX,

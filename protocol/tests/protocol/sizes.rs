@@ -31,11 +31,11 @@ fn check<M: Message + core::fmt::Debug>(largest: &[M], max_message: usize, max_f
 }
 
 #[test]
-fn device_maximum_is_an_estimate_of_169_bytes() {
+fn device_maximum_is_an_estimate_of_205_bytes() {
     let largest = largest_device_messages();
     assert!(matches!(largest[1], DeviceMessage::Estimate(_)));
     assert_eq!(message_len(&largest[1]), MAX_DEVICE_MESSAGE_LEN);
-    assert_eq!((MAX_DEVICE_MESSAGE_LEN, MAX_DEVICE_FRAME_LEN), (163, 169));
+    assert_eq!((MAX_DEVICE_MESSAGE_LEN, MAX_DEVICE_FRAME_LEN), (199, 205));
     check(&largest, MAX_DEVICE_MESSAGE_LEN, MAX_DEVICE_FRAME_LEN);
 }
 
@@ -51,9 +51,9 @@ fn host_maximum_is_a_chunk_of_142_bytes() {
 #[test]
 fn each_variant_at_its_longest_is_as_documented() {
     let device: Vec<usize> = largest_device_messages().iter().map(message_len).collect();
-    assert_eq!(device, [27, 163, 26, 109, 6, 67, 1, 6, 66, 35, 1]);
+    assert_eq!(device, [27, 199, 26, 109, 6, 67, 1, 6, 66, 39, 1]);
     let host: Vec<usize> = largest_host_messages().iter().map(message_len).collect();
-    assert_eq!(host, [1, 6, 1, 1, 18, 11, 136, 1, 1]);
+    assert_eq!(host, [1, 6, 1, 1, 22, 11, 136, 1, 1]);
 }
 
 #[test]
@@ -62,21 +62,21 @@ fn max_frame_len_is_the_larger_direction() {
 }
 
 #[test]
-fn a_six_actuator_estimate_is_between_124_and_145_bytes() {
-    // Fixed part 114 bytes; the varints seq, t_us, status and frames_dropped add 4..=25.
+fn a_six_actuator_estimate_is_between_160_and_181_bytes() {
+    // Fixed part 150 bytes; the varints seq, t_us, status and frames_dropped add 4..=25.
     let mut e = estimate_6();
     let typical = frame(&DeviceMessage::Estimate(e.clone())).len();
     (e.seq, e.t_us, e.status, e.frames_dropped) = (0, 0, 0, 0);
     let least = frame(&DeviceMessage::Estimate(e.clone())).len();
     (e.seq, e.t_us, e.status, e.frames_dropped) = (u32::MAX, u64::MAX, u32::MAX, u32::MAX);
     let most = frame(&DeviceMessage::Estimate(e)).len();
-    assert_eq!((least, typical, most), (124, 130, 145));
+    assert_eq!((least, typical, most), (160, 166, 181));
 }
 
 #[test]
 fn every_settings_refusal_fits_the_wire_whole() {
     use estimator_core::SettingsError::*;
-    for reason in [Threshold, Lever, Radius, ClearMargin] {
+    for reason in [Threshold, Lever, Radius, ClearMargin, AlarmZ] {
         let text = reason.to_string();
         assert!(text.len() <= protocol::REFUSE_DETAIL_MAX, "{text}");
     }

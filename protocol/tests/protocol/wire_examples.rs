@@ -44,6 +44,19 @@ fn small_estimate() -> DeviceMessage {
             thy_rad: 0.0,
         },
         tip_mm: 0.5,
+        tip_bound_mm: 0.625,
+        wrench_sd: Wrench {
+            fx_mn: 2.0,
+            fy_mn: 2.5,
+            tx_nmm: 0.0,
+            ty_nmm: 0.0,
+        },
+        deflection_sd: Deflection {
+            dx_mm: 0.0,
+            dy_mm: 0.0625,
+            thx_rad: 0.0,
+            thy_rad: 0.0,
+        },
         alarm: false,
         status: 0,
         frames_dropped: 0,
@@ -72,17 +85,22 @@ fn small_estimate_frame() {
          02 00 00 00 00 00 00 20 42 \
          00 00 00 00 00 00 20 42 00 00 00 00 00 00 00 00 \
          00 00 00 00 00 00 00 3f 00 00 00 00 00 00 00 00 \
-         00 00 00 3f 00 00 00"
+         00 00 00 3f \
+         00 00 20 3f \
+         00 00 00 40 00 00 20 40 00 00 00 00 00 00 00 00 \
+         00 00 00 00 00 00 80 3d 00 00 00 00 00 00 00 00 \
+         00 00 00"
     );
     let mut bytes = frame(&msg);
     assert_eq!(
         hex(&bytes),
         "06 01 01 88 27 02 01 03 fa 43 01 04 7a 43 02 04 80 ca 42 01 05 cd 42 02 02 \
          01 01 01 01 01 03 20 42 01 01 01 01 01 03 20 42 01 01 01 01 01 01 01 01 01 \
-         01 01 01 01 01 02 3f 01 01 01 01 01 01 01 01 01 01 02 3f 01 01 05 3d 73 c3 \
-         c4 00"
+         01 01 01 01 01 02 3f 01 01 01 01 01 01 01 01 01 01 02 3f 01 03 20 3f 01 01 \
+         02 40 01 03 20 40 01 01 01 01 01 01 01 01 01 01 01 01 01 03 80 3d 01 01 01 \
+         01 01 01 01 01 01 01 05 e3 ae 7b 7b 00"
     );
-    assert_eq!(bytes.len(), 77);
+    assert_eq!(bytes.len(), 113);
     assert_eq!(decode::<DeviceMessage>(&mut bytes), Ok(msg));
 }
 
@@ -144,10 +162,11 @@ fn state_layout() {
         calibration_source: protocol::CalibrationSource::Uploaded,
         reset_cause: protocol::ResetCause::Watchdog,
     });
-    // 1000 µs, settings (None, 12.5, 1.45, 0.05), id 300, Uploaded = 2, Watchdog = 2.
+    // 1000 µs, settings (None, 12.5, 1.45, 0.05, 1.6448536), id 300, Uploaded = 2,
+    // Watchdog = 2.
     assert_eq!(
         postcard_bytes(&state),
-        "09 e8 07 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d ac 02 02 02"
+        "09 e8 07 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d 90 8a d2 3f ac 02 02 02"
     );
 }
 
@@ -158,10 +177,11 @@ fn settings_layout() {
         lever_mm: 12.5,
         admissible_radius_mm: 1.5,
         clear_margin_mm: 0.25,
+        alarm_z: 2.5,
     };
     assert_eq!(
         postcard_bytes(&HostMessage::SetSettings(s)),
-        "04 00 00 00 48 41 00 00 c0 3f 00 00 80 3e"
+        "04 00 00 00 48 41 00 00 c0 3f 00 00 80 3e 00 00 20 40"
     );
 }
 

@@ -1,0 +1,179 @@
+//! Error bounds (INTERFACES.md §5.1): the calibration's measured errors
+//! carried to first order through eqs. 4–9, analytically, every step.
+//!
+//! Per actuator `i` the force has an independent variance `σfᵢ²` (noise,
+//! `a`, the force fit's residual; see [`force_variance`]), a share `bᵢ`
+//! of `P_int`'s offset at rest, and the stiffness a variance `σkᵢ²`. With
+//! `u = K⁻¹ H f` and `K = H diag(k) Hᵀ`, `δu = K⁻¹ H (δf − δk ∘ q)`,
+//! `q = Hᵀ u`. Noise and the fits of `a` and `k` are independent across
+//! actuators; the offsets at rest are not (a robot deployed by inflating
+//! every actuator brings each to rest the same way), so they are one
+//! shared error, a rank-one term:
+//!
+//! ```text
+//! Σu = Σᵢ sᵢ gᵢ gᵢᵀ + β βᵀ,   gᵢ = K⁻¹ hᵢ,   sᵢ = σfᵢ² + qᵢ² σkᵢ²,   β = Σᵢ bᵢ gᵢ
+//! ```
+//!
+//! and the tip vector `t = T u` has `Σt = T Σu Tᵀ`. The bound on `|t|` at
+//! `z` standard deviations (see [`tip_bound`]) spreads the error along `t`
+//! (one-sided) and across it (which can only lengthen `t`).
+
+use nalgebra::Vector4;
+
+use crate::{Real, ldlt::Ldlt4};
+
+/// The one-sided 95 % normal quantile: `tip_bound_mm`'s confidence.
+pub const TIP_BOUND_Z: f64 = 1.644_853_626_951_472_2;
+
+/// The variance (mN²) of an actuator's force, from that of `f_raw`.
+///
+/// In contact the force is `f_raw`, its variance `f_raw`'s. Out of contact
+/// the force is set to 0 but the membrane may still press lightly: the
+/// true force is about `max(0, f_raw + e)`, `e ~ N(0, σ²)`, whose mean
+/// square about 0 is `f₊² + σ² h(f/σ)` with `h` rising from 0 (far below
+/// zero: surely free) through ½ (at zero) to 1 (far above: a light contact
+/// under the threshold, missed). `h` is taken as the rational
+/// `1 / (2 + 2y)` below zero and `(1 + 2y) / (2 + 2y)` above, `y = f²/σ²`:
+/// never below the exact value under zero, within 10 % above it, and free
+/// of square roots. A force declared in contact just above the threshold
+/// may also be a free membrane reading noise; the threshold (the noise
+/// floor) makes that rare, and no term is added for it.
+pub fn force_variance<T: Real>(contact: bool, f_raw_mn: T, raw_variance: T) -> T {
+    if contact {
+        return raw_variance;
+    }
+    let f2 = f_raw_mn * f_raw_mn;
+    let twice = T::of(2.0) * (raw_variance + f2);
+    if !(twice > T::zero()) {
+        return T::zero();
+    }
+    if f_raw_mn > T::zero() {
+        f2 + raw_variance * (raw_variance + T::of(2.0) * f2) / twice
+    } else {
+        raw_variance * raw_variance / twice
+    }
+}
+
+/// What one actuator brings to the bounds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActuatorError<T: Real> {
+    /// Independent variance of its force (mN²).
+    pub force_mn2: T,
+    /// Its force's share of the offset at rest, shared by all actuators (mN).
+    pub shared_mn: T,
+    /// Variance of its stiffness ((N/mm)²).
+    pub stiffness: T,
+}
+
+impl<T: Real> ActuatorError<T> {
+    /// Nothing known.
+    pub fn unknown() -> Self {
+        let nan = T::nan();
+        Self {
+            force_mn2: nan,
+            shared_mn: nan,
+            stiffness: nan,
+        }
+    }
+}
+
+/// Variances of `w = H f`: `[fx mN², fy mN², tx (mN·mm)², ty (mN·mm)²]`.
+pub fn wrench_variance<T: Real>(rows: &[Vector4<T>], errors: &[ActuatorError<T>]) -> Vector4<T> {
+    let mut independent = Vector4::zeros();
+    let mut shared = Vector4::zeros();
+    for (h, e) in rows.iter().zip(errors) {
+        independent += h.component_mul(h) * e.force_mn2;
+        shared += h * e.shared_mn;
+    }
+    independent + shared.component_mul(&shared)
+}
+
+/// Variances carried from the actuators to the deflection and the tip.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread<T: Real> {
+    /// Variances of `u` (mm², rad²).
+    pub deflection: Vector4<T>,
+    /// The tip vector's covariance `[xx, xy, yy]` (mm²).
+    pub tip: [T; 3],
+}
+
+/// Carries the actuators' errors through `u = K⁻¹ H f` at the solved `u`.
+pub fn spread<T: Real>(
+    rows: &[Vector4<T>],
+    ldlt: &Ldlt4<T>,
+    u: &Vector4<T>,
+    errors: &[ActuatorError<T>],
+    lever_mm: T,
+) -> Spread<T> {
+    let (milli, micro) = (T::of(1e-3), T::of(1e-6));
+    let mut deflection = Vector4::zeros();
+    let mut tip = [T::zero(); 3];
+    let mut shared = Vector4::zeros();
+    for (h, e) in rows.iter().zip(errors) {
+        let q = h.dot(u);
+        // N²: the force's own error and the stiffness's through δK u.
+        let s = e.force_mn2 * micro + e.stiffness * q * q;
+        let g = ldlt.solve(h);
+        deflection += g.component_mul(&g) * s;
+        let (tx, ty) = (g[0] + lever_mm * g[3], g[1] - lever_mm * g[2]);
+        tip[0] += s * tx * tx;
+        tip[1] += s * tx * ty;
+        tip[2] += s * ty * ty;
+        shared += g * (e.shared_mn * milli);
+    }
+    deflection += shared.component_mul(&shared);
+    let (bx, by) = (
+        shared[0] + lever_mm * shared[3],
+        shared[1] - lever_mm * shared[2],
+    );
+    tip[0] += bx * bx;
+    tip[1] += bx * by;
+    tip[2] += by * by;
+    Spread { deflection, tip }
+}
+
+/// The tip's bounds for the tip vector `t` with covariance `[xx, xy, yy]`
+/// (see [`TipSpread::bound`]).
+pub fn tip_spread<T: Real>(t: [T; 2], cov: [T; 3]) -> TipSpread<T> {
+    let [along, across] = tip_deviations(t, cov);
+    TipSpread {
+        base_mm: (t[0] * t[0] + t[1] * t[1] + across).sqrt(),
+        along_mm: along.sqrt(),
+    }
+}
+
+/// What a bound on `|t|` at any confidence takes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TipSpread<T: Real> {
+    /// `√(|t|² + σ⊥²)` (mm).
+    pub base_mm: T,
+    /// `σ∥` (mm).
+    pub along_mm: T,
+}
+
+impl<T: Real> TipSpread<T> {
+    /// The bound at `z` standard deviations: `√(|t|² + σ⊥²) + z σ∥`, with
+    /// `σ∥` the deviation along `t` and `σ⊥` across it. Along `t` the
+    /// error moves `|t|` one-for-one; across it, it lengthens `|t|` to
+    /// `√(|t|² + e⊥²)` on average, which also gives the right spread near
+    /// `t = 0`, where `|t|` cannot go below zero.
+    pub fn bound(&self, z: T) -> T {
+        self.base_mm + z * self.along_mm
+    }
+}
+
+/// Variances along and across the tip vector `t` whose covariance is
+/// `[xx, xy, yy]`: `[σ∥², σ⊥²]` (the major and minor axes when `t = 0`).
+pub fn tip_deviations<T: Real>(t: [T; 2], [xx, xy, yy]: [T; 3]) -> [T; 2] {
+    let r2 = t[0] * t[0] + t[1] * t[1];
+    let trace = xx + yy;
+    let along = if r2 > T::zero() {
+        (t[0] * t[0] * xx + T::of(2.0) * t[0] * t[1] * xy + t[1] * t[1] * yy) / r2
+    } else {
+        let half = (xx - yy) * T::of(0.5);
+        trace * T::of(0.5) + (half * half + xy * xy).sqrt()
+    };
+    // Rounding must not make a variance negative; NaN stays NaN.
+    let clamp = |x: T| if x < T::zero() { T::zero() } else { x };
+    [clamp(along), clamp(trace - along)]
+}

@@ -1,0 +1,162 @@
+//! What the characterisation shows of an actuator's errors, per loading
+//! level: the numbers the step carries through eqs. 4–9 to the bounds.
+//!
+//! Each level is one row of measurements `calibrate` took at that volume
+//! (see [`crate::fit`]); between levels the variances are interpolated
+//! linearly, beyond the outer levels they are held. A calibration without
+//! levels (written before error models existed) still estimates, but its
+//! bounds are unknown: the step flags `no_error_model` and the alarm rises.
+
+use serde::{Deserialize, Serialize};
+
+use crate::Real;
+
+/// Most levels an actuator's error model holds (more loading levels are
+/// thinned to this many by `calibrate`).
+pub const MAX_ERROR_LEVELS: usize = 8;
+
+/// The errors measured at one loading level. Every value is a standard
+/// deviation except `p_int_residual_kpa`, a measured offset.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
+pub struct ErrorLevel<T: Real> {
+    /// The level's volume (µL).
+    pub volume_ul: T,
+    /// White pressure-sensor noise (kPa), from the level's second differences.
+    pub pressure_noise_kpa: T,
+    /// `P_int` at rest minus the fitted curve (kPa): the loading fit's
+    /// intercept over `a`, so the curve's misfit and whatever hysteresis
+    /// remains once the volume stands still. An offset, not noise: the
+    /// step carries it as one error shared by all actuators.
+    pub p_int_residual_kpa: T,
+    /// Half the gap between inflating and deflating free-inflation pressure
+    /// near this volume (kPa): how far `P_int` reads off while the volume
+    /// moves. Not in the bounds: a step does not know whether it moves.
+    pub hysteresis_kpa: T,
+    /// The force fit's residual beyond what pressure and reference-force
+    /// noise explain (mN): how far force departs from a line in pressure.
+    pub force_residual_mn: T,
+    /// Uncertainty of `a` here (mN/kPa): the level's fit and the
+    /// interpolation between levels.
+    pub transmission_sd_mn_per_kpa: T,
+    /// Uncertainty of `k` here (N/mm): the level's fit, its residual and
+    /// the interpolation between levels.
+    pub stiffness_sd_n_per_mm: T,
+}
+
+/// What an actuator's step needs of its errors at one volume.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Errors<T: Real> {
+    /// Variance of the pressure's white noise (kPa²).
+    pub noise_kpa2: T,
+    /// `P_int`'s offset at rest (kPa, signed): the same for every reading
+    /// at this volume, not noise.
+    pub rest_offset_kpa: T,
+    /// Variance of the force beyond its line in pressure (mN²).
+    pub force_mn2: T,
+    /// Variance of `a` ((mN/kPa)²).
+    pub transmission: T,
+    /// Variance of `k` ((N/mm)²).
+    pub stiffness: T,
+}
+
+impl<T: Real> ErrorLevel<T> {
+    fn errors(&self) -> Errors<T> {
+        let sq = |x: T| x * x;
+        Errors {
+            noise_kpa2: sq(self.pressure_noise_kpa),
+            rest_offset_kpa: self.p_int_residual_kpa,
+            force_mn2: sq(self.force_residual_mn),
+            transmission: sq(self.transmission_sd_mn_per_kpa),
+            stiffness: sq(self.stiffness_sd_n_per_mm),
+        }
+    }
+
+    /// Converts to another scalar type.
+    pub fn cast<U: Real>(&self) -> ErrorLevel<U> {
+        let c = |x: T| U::of(x.to_f64());
+        ErrorLevel {
+            volume_ul: c(self.volume_ul),
+            pressure_noise_kpa: c(self.pressure_noise_kpa),
+            p_int_residual_kpa: c(self.p_int_residual_kpa),
+            hysteresis_kpa: c(self.hysteresis_kpa),
+            force_residual_mn: c(self.force_residual_mn),
+            transmission_sd_mn_per_kpa: c(self.transmission_sd_mn_per_kpa),
+            stiffness_sd_n_per_mm: c(self.stiffness_sd_n_per_mm),
+        }
+    }
+}
+
+/// Why an error model is not usable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorModelError {
+    /// A value that is not finite, or a deviation below zero.
+    Value,
+    /// Level volumes that are not strictly increasing.
+    Unordered,
+}
+
+/// Checks the levels: finite, deviations ≥ 0, volumes increasing. No
+/// levels at all is valid (the bounds are then unknown, not wrong).
+pub fn validate<T: Real>(levels: &[ErrorLevel<T>]) -> Result<(), ErrorModelError> {
+    for l in levels {
+        let deviations = [
+            l.pressure_noise_kpa,
+            l.hysteresis_kpa,
+            l.force_residual_mn,
+            l.transmission_sd_mn_per_kpa,
+            l.stiffness_sd_n_per_mm,
+        ];
+        let finite = l.volume_ul.is_finite() && l.p_int_residual_kpa.is_finite();
+        if !(finite && deviations.iter().all(|&d| d.is_finite() && d >= T::zero())) {
+            return Err(ErrorModelError::Value);
+        }
+    }
+    if levels
+        .windows(2)
+        .any(|w| !(w[0].volume_ul < w[1].volume_ul))
+    {
+        return Err(ErrorModelError::Unordered);
+    }
+    Ok(())
+}
+
+/// The errors at `volume_ul`: linear between levels, held beyond the
+/// outer ones; `None` without levels. A NaN volume gives NaN.
+///
+/// A linear scan, as [`crate::Curve::eval`] does: at most eight levels,
+/// on the step's hot path.
+pub fn errors_at<T: Real>(levels: &[ErrorLevel<T>], volume_ul: T) -> Option<Errors<T>> {
+    let mut iter = levels.iter();
+    let first = iter.next()?;
+    if !(volume_ul > first.volume_ul) {
+        if volume_ul <= first.volume_ul {
+            return Some(first.errors());
+        }
+        let nan = T::nan();
+        return Some(Errors {
+            noise_kpa2: nan,
+            rest_offset_kpa: nan,
+            force_mn2: nan,
+            transmission: nan,
+            stiffness: nan,
+        });
+    }
+    let mut below = first;
+    for above in iter {
+        if volume_ul < above.volume_ul {
+            let t = (volume_ul - below.volume_ul) / (above.volume_ul - below.volume_ul);
+            let (a, b) = (below.errors(), above.errors());
+            let mix = |x: T, y: T| x + t * (y - x);
+            return Some(Errors {
+                noise_kpa2: mix(a.noise_kpa2, b.noise_kpa2),
+                rest_offset_kpa: mix(a.rest_offset_kpa, b.rest_offset_kpa),
+                force_mn2: mix(a.force_mn2, b.force_mn2),
+                transmission: mix(a.transmission, b.transmission),
+                stiffness: mix(a.stiffness, b.stiffness),
+            });
+        }
+        below = above;
+    }
+    Some(below.errors())
+}

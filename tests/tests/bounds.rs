@@ -1,0 +1,81 @@
+//! The error bounds judged on robots the project was not built on
+//! (`system_tests::robots`): per robot, calibrate → estimate → evaluate
+//! with the device's default settings, and the criteria — the
+//! 95 % bound covers 93–99.5 % of rows, its mean margin is at most 3× the
+//! tip's RMS error, no unsafe row goes without the alarm, and at most 2 %
+//! of the rows 0.25 mm or more inside the radius have it. The point-estimate
+//! alarm on the same rows is printed beside it (`--nocapture`).
+
+use estimator_core::Settings;
+use system_tests::robots::{judge, robots};
+
+#[test]
+fn the_bound_and_its_alarm_hold_on_robots_never_seen() {
+    let settings = Settings::default();
+    println!(
+        "{:<14} {:>9} {:>10} {:>9} {:>8} {:>15} {:>15} {:>15} {:>15}",
+        "robot",
+        "coverage",
+        "margin mm",
+        "tip rms",
+        "margin/",
+        "bound missed",
+        "point missed",
+        "bound false",
+        "point false"
+    );
+    let mut failures = Vec::new();
+    // OTOSENSE_ROBOTS_DIR keeps each robot's recordings and estimates there.
+    let keep = std::env::var_os("OTOSENSE_ROBOTS_DIR").map(std::path::PathBuf::from);
+    for robot in robots() {
+        let temporary = tempfile::tempdir().unwrap();
+        let dir = match &keep {
+            Some(root) => root.join(robot.name.replace(' ', "_")),
+            None => temporary.path().to_path_buf(),
+        };
+        std::fs::create_dir_all(&dir).unwrap();
+        let j = judge(&robot, &dir, &settings);
+        let share = |c: &otosense::cmd::evaluate::AlarmCheck| {
+            c.false_alarms as f64 / c.inside_rows.max(1) as f64
+        };
+        println!(
+            "{:<14} {:>8.2}% {:>10.4} {:>9.4} {:>8.2} {:>9}/{:<5} {:>9}/{:<5} {:>8.2}% {:>5} {:>8.2}% {:>5}",
+            robot.name,
+            100.0 * j.coverage,
+            j.mean_margin_mm,
+            j.tip_rms_mm,
+            j.mean_margin_mm / j.tip_rms_mm,
+            j.alarm.missed,
+            j.alarm.unsafe_rows,
+            j.point_alarm.missed,
+            j.point_alarm.unsafe_rows,
+            100.0 * share(&j.alarm),
+            j.alarm.false_alarms,
+            100.0 * share(&j.point_alarm),
+            j.point_alarm.false_alarms,
+        );
+        if !(0.93..=0.995).contains(&j.coverage) {
+            failures.push(format!("{}: coverage {:.4}", robot.name, j.coverage));
+        }
+        if !(j.mean_margin_mm <= 3.0 * j.tip_rms_mm) {
+            failures.push(format!(
+                "{}: margin {:.4} mm over 3× rms {:.4}",
+                robot.name, j.mean_margin_mm, j.tip_rms_mm
+            ));
+        }
+        if j.alarm.unsafe_rows == 0 || j.alarm.missed != 0 {
+            failures.push(format!(
+                "{}: {} of {} unsafe rows missed",
+                robot.name, j.alarm.missed, j.alarm.unsafe_rows
+            ));
+        }
+        if !(share(&j.alarm) <= 0.02) {
+            failures.push(format!(
+                "{}: false alarms {:.4}",
+                robot.name,
+                share(&j.alarm)
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
