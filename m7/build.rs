@@ -59,10 +59,16 @@ fn main() -> Result<()> {
         postcard::to_stdvec(&sample_cal.cast::<f32>())?,
     )?;
 
-    // The first two are the calibrations the step vectors estimate with.
+    // The first three are the calibrations the step vectors estimate with.
+    let mut no_model = sample_cal.clone();
+    no_model
+        .actuators
+        .iter_mut()
+        .for_each(|a| a.error_model.clear());
     let mut calibrations = vec![
         ("sample", sample_cal.clone()),
         ("soft actuator 1", soft.clone()),
+        ("no error model", no_model),
     ];
     calibrations.extend(invalid_calibrations(&sample_cal));
     let mut bytes = Vec::new();
@@ -337,6 +343,14 @@ fn invalid_calibrations(sample: &Calibration<f64>) -> Vec<(&'static str, Calibra
         ),
         ("NaN angle", with(&|c| c.actuators[3].phi_deg = f64::NAN)),
         (
+            "negative noise",
+            with(&|c| c.actuators[1].error_model[2].pressure_noise_kpa = -0.1),
+        ),
+        (
+            "error levels unordered",
+            with(&|c| c.actuators[4].error_model.swap(0, 3)),
+        ),
+        (
             "all angles equal",
             with(&|c| c.actuators.iter_mut().for_each(|a| a.phi_deg = 90.0)),
         ),
@@ -411,11 +425,15 @@ fn edge_cases(typical: &Reading<f32>, soft: &Calibration<f64>) -> Result<Vec<Cas
     let mut paper = edit("paper threshold 0", &|_| {}, ok);
     paper.threshold_mn = Some(0.0);
     cases.push(paper);
-    let mut high = edit("threshold 1000 mN", &|_| {}, ok);
+    // Every membrane pressed but read as free: the missed forces are in
+    // the bound, which then crosses the radius.
+    let mut high = edit("threshold 1000 mN", &|_| {}, unsafe_tip);
     high.threshold_mn = Some(1000.0);
     cases.push(high);
     // The soft calibration: K near singular, then indefinite, as one ring
     // inflates past the range.
+    // A calibration from before error models: estimated, but not safe.
+    cases.push(Case::new(2, None, "no error model", *typical).must(Status::NO_ERROR_MODEL, true));
     cases.push(Case::new(1, None, "soft: in range", *typical).must(Status::empty(), false));
     for (label, k) in [
         ("soft: K near singular", 1e-4),

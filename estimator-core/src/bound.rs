@@ -1,18 +1,21 @@
 //! Error bounds (INTERFACES.md §5.1): the calibration's measured errors
 //! carried to first order through eqs. 4–9, analytically, every step.
 //!
-//! Per actuator `i` the force has an independent variance `σfᵢ²` (noise,
-//! `a`, the force fit's residual; see [`force_variance`]), a share `bᵢ`
-//! of `P_int`'s offset at rest, and the stiffness a variance `σkᵢ²`. With
-//! `u = K⁻¹ H f` and `K = H diag(k) Hᵀ`, `δu = K⁻¹ H (δf − δk ∘ q)`,
-//! `q = Hᵀ u`. Noise and the fits of `a` and `k` are independent across
-//! actuators; the offsets at rest are not (a robot deployed by inflating
-//! every actuator brings each to rest the same way), so they are one
-//! shared error, a rank-one term:
+//! Per actuator `i` the force has a variance `σfᵢ²` (noise, `P_int`'s
+//! offset at rest, `a`, the force fit's residual; see [`force_variance`])
+//! and the stiffness a variance `σkᵢ²`. With `u = K⁻¹ H f` and
+//! `K = H diag(k) Hᵀ`, `δu = K⁻¹ H (δf − δk ∘ q)`, `q = Hᵀ u`; the
+//! actuators' errors are independent (each has its own sensor and its own
+//! fits), so
 //!
 //! ```text
-//! Σu = Σᵢ sᵢ gᵢ gᵢᵀ + β βᵀ,   gᵢ = K⁻¹ hᵢ,   sᵢ = σfᵢ² + qᵢ² σkᵢ²,   β = Σᵢ bᵢ gᵢ
+//! Σu = Σᵢ sᵢ gᵢ gᵢᵀ,   gᵢ = K⁻¹ hᵢ,   sᵢ = σfᵢ² + qᵢ² σkᵢ²
 //! ```
+//!
+//! An offset at rest that every actuator shares (a hysteresis that stays
+//! after inflating) largely cancels in `H f` on a symmetric robot, which
+//! this counts as independent: on such a robot the bound is wider than
+//! need be, never narrower.
 //!
 //! and the tip vector `t = T u` has `Σt = T Σu Tᵀ`. The bound on `|t|` at
 //! `z` standard deviations (see [`tip_bound`]) spreads the error along `t`
@@ -30,62 +33,43 @@ pub const TIP_BOUND_Z: f64 = 1.644_853_626_951_472_2;
 /// In contact the force is `f_raw`, its variance `f_raw`'s. Out of contact
 /// the force is set to 0 but the membrane may still press lightly: the
 /// true force is about `max(0, f_raw + e)`, `e ~ N(0, σ²)`, whose mean
-/// square about 0 is `f₊² + σ² h(f/σ)` with `h` rising from 0 (far below
+/// square about 0 is `f₊² + σ² h(f/σ)`, with `h` rising from 0 (far below
 /// zero: surely free) through ½ (at zero) to 1 (far above: a light contact
-/// under the threshold, missed). `h` is taken as the rational
-/// `1 / (2 + 2y)` below zero and `(1 + 2y) / (2 + 2y)` above, `y = f²/σ²`:
-/// never below the exact value under zero, within 10 % above it, and free
-/// of square roots. A force declared in contact just above the threshold
-/// may also be a free membrane reading noise; the threshold (the noise
-/// floor) makes that rare, and no term is added for it.
+/// under the threshold, missed). Taken as `h = 1` above zero and
+/// `h = max(0, ½ − y/8)`, `y = f²/σ²`, below: never below the exact value
+/// but from −2σ down, where that is under 1 % of σ², and no division. A
+/// force declared in contact just above the threshold may also be a free
+/// membrane reading noise; the threshold (the noise floor) makes that
+/// rare, and no term is added for it.
 pub fn force_variance<T: Real>(contact: bool, f_raw_mn: T, raw_variance: T) -> T {
     if contact {
         return raw_variance;
     }
     let f2 = f_raw_mn * f_raw_mn;
-    let twice = T::of(2.0) * (raw_variance + f2);
-    if !(twice > T::zero()) {
-        return T::zero();
-    }
     if f_raw_mn > T::zero() {
-        f2 + raw_variance * (raw_variance + T::of(2.0) * f2) / twice
-    } else {
-        raw_variance * raw_variance / twice
+        return f2 + raw_variance;
     }
+    let below = raw_variance * T::of(0.5) - f2 * T::of(0.125);
+    if below > T::zero() { below } else { T::zero() }
 }
 
 /// What one actuator brings to the bounds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActuatorError<T: Real> {
-    /// Independent variance of its force (mN²).
+    /// Variance of its force (mN²).
     pub force_mn2: T,
-    /// Its force's share of the offset at rest, shared by all actuators (mN).
-    pub shared_mn: T,
     /// Variance of its stiffness ((N/mm)²).
     pub stiffness: T,
 }
 
-impl<T: Real> ActuatorError<T> {
-    /// Nothing known.
-    pub fn unknown() -> Self {
-        let nan = T::nan();
-        Self {
-            force_mn2: nan,
-            shared_mn: nan,
-            stiffness: nan,
-        }
-    }
-}
-
 /// Variances of `w = H f`: `[fx mN², fy mN², tx (mN·mm)², ty (mN·mm)²]`.
+#[inline]
 pub fn wrench_variance<T: Real>(rows: &[Vector4<T>], errors: &[ActuatorError<T>]) -> Vector4<T> {
-    let mut independent = Vector4::zeros();
-    let mut shared = Vector4::zeros();
+    let mut v = Vector4::zeros();
     for (h, e) in rows.iter().zip(errors) {
-        independent += h.component_mul(h) * e.force_mn2;
-        shared += h * e.shared_mn;
+        v += h.component_mul(h) * e.force_mn2;
     }
-    independent + shared.component_mul(&shared)
+    v
 }
 
 /// Variances carried from the actuators to the deflection and the tip.
@@ -98,6 +82,7 @@ pub struct Spread<T: Real> {
 }
 
 /// Carries the actuators' errors through `u = K⁻¹ H f` at the solved `u`.
+#[inline]
 pub fn spread<T: Real>(
     rows: &[Vector4<T>],
     ldlt: &Ldlt4<T>,
@@ -105,10 +90,9 @@ pub fn spread<T: Real>(
     errors: &[ActuatorError<T>],
     lever_mm: T,
 ) -> Spread<T> {
-    let (milli, micro) = (T::of(1e-3), T::of(1e-6));
+    let micro = T::of(1e-6);
     let mut deflection = Vector4::zeros();
     let mut tip = [T::zero(); 3];
-    let mut shared = Vector4::zeros();
     for (h, e) in rows.iter().zip(errors) {
         let q = h.dot(u);
         // N²: the force's own error and the stiffness's through δK u.
@@ -119,16 +103,7 @@ pub fn spread<T: Real>(
         tip[0] += s * tx * tx;
         tip[1] += s * tx * ty;
         tip[2] += s * ty * ty;
-        shared += g * (e.shared_mn * milli);
     }
-    deflection += shared.component_mul(&shared);
-    let (bx, by) = (
-        shared[0] + lever_mm * shared[3],
-        shared[1] - lever_mm * shared[2],
-    );
-    tip[0] += bx * bx;
-    tip[1] += bx * by;
-    tip[2] += by * by;
     Spread { deflection, tip }
 }
 
@@ -137,8 +112,8 @@ pub fn spread<T: Real>(
 pub fn tip_spread<T: Real>(t: [T; 2], cov: [T; 3]) -> TipSpread<T> {
     let [along, across] = tip_deviations(t, cov);
     TipSpread {
-        base_mm: (t[0] * t[0] + t[1] * t[1] + across).sqrt(),
-        along_mm: along.sqrt(),
+        base_mm: (t[0] * t[0] + t[1] * t[1] + across).root(),
+        along_mm: along.root(),
     }
 }
 
@@ -171,7 +146,7 @@ pub fn tip_deviations<T: Real>(t: [T; 2], [xx, xy, yy]: [T; 3]) -> [T; 2] {
         (t[0] * t[0] * xx + T::of(2.0) * t[0] * t[1] * xy + t[1] * t[1] * yy) / r2
     } else {
         let half = (xx - yy) * T::of(0.5);
-        trace * T::of(0.5) + (half * half + xy * xy).sqrt()
+        trace * T::of(0.5) + (half * half + xy * xy).root()
     };
     // Rounding must not make a variance negative; NaN stays NaN.
     let clamp = |x: T| if x < T::zero() { T::zero() } else { x };

@@ -2,8 +2,8 @@
 //! level: the numbers the step carries through eqs. 4–9 to the bounds.
 //!
 //! Each level is one row of measurements `calibrate` took at that volume
-//! (see [`crate::fit`]); between levels the variances are interpolated
-//! linearly, beyond the outer levels they are held. A calibration without
+//! (see [`crate::fit`]); between levels each is interpolated linearly,
+//! beyond the outer levels it is held. A calibration without
 //! levels (written before error models existed) still estimates, but its
 //! bounds are unknown: the step flags `no_error_model` and the alarm rises.
 
@@ -13,7 +13,7 @@ use crate::Real;
 
 /// Most levels an actuator's error model holds (more loading levels are
 /// thinned to this many by `calibrate`).
-pub const MAX_ERROR_LEVELS: usize = 8;
+pub const MAX_ERROR_LEVELS: usize = 6;
 
 /// The errors measured at one loading level. Every value is a standard
 /// deviation except `p_int_residual_kpa`, a measured offset.
@@ -26,8 +26,8 @@ pub struct ErrorLevel<T: Real> {
     pub pressure_noise_kpa: T,
     /// `P_int` at rest minus the fitted curve (kPa): the loading fit's
     /// intercept over `a`, so the curve's misfit and whatever hysteresis
-    /// remains once the volume stands still. An offset, not noise: the
-    /// step carries it as one error shared by all actuators.
+    /// remains once the volume stands still. An offset, not noise; the
+    /// step counts it as a deviation of the pressure at rest.
     pub p_int_residual_kpa: T,
     /// Half the gap between inflating and deflating free-inflation pressure
     /// near this volume (kPa): how far `P_int` reads off while the volume
@@ -47,11 +47,8 @@ pub struct ErrorLevel<T: Real> {
 /// What an actuator's step needs of its errors at one volume.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Errors<T: Real> {
-    /// Variance of the pressure's white noise (kPa²).
-    pub noise_kpa2: T,
-    /// `P_int`'s offset at rest (kPa, signed): the same for every reading
-    /// at this volume, not noise.
-    pub rest_offset_kpa: T,
+    /// Variance of the pressure at rest: white noise and `P_int`'s offset (kPa²).
+    pub pressure_kpa2: T,
     /// Variance of the force beyond its line in pressure (mN²).
     pub force_mn2: T,
     /// Variance of `a` ((mN/kPa)²).
@@ -61,17 +58,6 @@ pub struct Errors<T: Real> {
 }
 
 impl<T: Real> ErrorLevel<T> {
-    fn errors(&self) -> Errors<T> {
-        let sq = |x: T| x * x;
-        Errors {
-            noise_kpa2: sq(self.pressure_noise_kpa),
-            rest_offset_kpa: self.p_int_residual_kpa,
-            force_mn2: sq(self.force_residual_mn),
-            transmission: sq(self.transmission_sd_mn_per_kpa),
-            stiffness: sq(self.stiffness_sd_n_per_mm),
-        }
-    }
-
     /// Converts to another scalar type.
     pub fn cast<U: Real>(&self) -> ErrorLevel<U> {
         let c = |x: T| U::of(x.to_f64());
@@ -121,42 +107,35 @@ pub fn validate<T: Real>(levels: &[ErrorLevel<T>]) -> Result<(), ErrorModelError
     Ok(())
 }
 
-/// The errors at `volume_ul`: linear between levels, held beyond the
-/// outer ones; `None` without levels. A NaN volume gives NaN.
+/// The errors at `volume_ul`: each deviation linear between levels, held
+/// beyond the outer ones, then squared; `None` without levels. A NaN
+/// volume gives NaN.
 ///
-/// A linear scan, as [`crate::Curve::eval`] does: at most eight levels,
-/// on the step's hot path.
+/// A linear scan, as [`crate::Curve::eval`] does: at most six levels, on
+/// the step's hot path.
+#[inline]
 pub fn errors_at<T: Real>(levels: &[ErrorLevel<T>], volume_ul: T) -> Option<Errors<T>> {
     let mut iter = levels.iter();
     let first = iter.next()?;
-    if !(volume_ul > first.volume_ul) {
-        if volume_ul <= first.volume_ul {
-            return Some(first.errors());
+    let (mut below, mut above, mut t) = (first, first, T::zero());
+    if volume_ul > first.volume_ul {
+        for next in iter {
+            if volume_ul < next.volume_ul {
+                above = next;
+                t = (volume_ul - below.volume_ul) / (next.volume_ul - below.volume_ul);
+                break;
+            }
+            (below, above) = (next, next);
         }
-        let nan = T::nan();
-        return Some(Errors {
-            noise_kpa2: nan,
-            rest_offset_kpa: nan,
-            force_mn2: nan,
-            transmission: nan,
-            stiffness: nan,
-        });
+    } else if !(volume_ul <= first.volume_ul) {
+        t = T::nan();
     }
-    let mut below = first;
-    for above in iter {
-        if volume_ul < above.volume_ul {
-            let t = (volume_ul - below.volume_ul) / (above.volume_ul - below.volume_ul);
-            let (a, b) = (below.errors(), above.errors());
-            let mix = |x: T, y: T| x + t * (y - x);
-            return Some(Errors {
-                noise_kpa2: mix(a.noise_kpa2, b.noise_kpa2),
-                rest_offset_kpa: mix(a.rest_offset_kpa, b.rest_offset_kpa),
-                force_mn2: mix(a.force_mn2, b.force_mn2),
-                transmission: mix(a.transmission, b.transmission),
-                stiffness: mix(a.stiffness, b.stiffness),
-            });
-        }
-        below = above;
-    }
-    Some(below.errors())
+    let mix = |f: fn(&ErrorLevel<T>) -> T| f(below) + t * (f(above) - f(below));
+    let sq = |x: T| x * x;
+    Some(Errors {
+        pressure_kpa2: sq(mix(|l| l.pressure_noise_kpa)) + sq(mix(|l| l.p_int_residual_kpa)),
+        force_mn2: sq(mix(|l| l.force_residual_mn)),
+        transmission: sq(mix(|l| l.transmission_sd_mn_per_kpa)),
+        stiffness: sq(mix(|l| l.stiffness_sd_n_per_mm)),
+    })
 }

@@ -5,6 +5,7 @@
 //! whatever cannot be trusted is flagged and raises the alarm.
 
 use bitflags::bitflags;
+use heapless::Vec;
 use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
@@ -235,16 +236,17 @@ impl<T: Real> Estimator<T> {
         let mut contact = 0u8;
         let mut forces_mn = [nan; MAX_ACTUATORS];
         let mut stiffness = [nan; MAX_ACTUATORS];
-        let mut errors = [ActuatorError::unknown(); MAX_ACTUATORS];
+        // Filled in order: used only when every actuator read well.
+        let mut errors: Vec<ActuatorError<T>, MAX_ACTUATORS> = Vec::new();
         let [pmin, pmax] = self.calibration.sensor_range_kpa;
         let inputs = reading.volumes_ul.iter().zip(&reading.pressures_kpa);
         let slots = forces_mn.iter_mut().zip(stiffness.iter_mut());
-        for (i, ((a, ((&v, &p), (force, k))), (&ambient, error))) in self
+        for (i, ((a, ((&v, &p), (force, k))), &ambient)) in self
             .calibration
             .actuators
             .iter()
             .zip(inputs.zip(slots))
-            .zip(self.ambient_kpa.iter().zip(errors.iter_mut()))
+            .zip(&self.ambient_kpa)
             .enumerate()
         {
             if !(v.is_finite() && p.is_finite() && p >= pmin && p <= pmax) {
@@ -272,19 +274,14 @@ impl<T: Real> Estimator<T> {
             // The errors of eq. 4 and of `a`, at this volume.
             match errors_at(&a.error_model, v) {
                 Some(e) => {
-                    let raw = transmission * transmission * e.noise_kpa2
+                    let raw = transmission * transmission * e.pressure_kpa2
                         + p_ext * p_ext * e.transmission
                         + e.force_mn2;
-                    *error = ActuatorError {
+                    // At most one per actuator: the capacity holds them all.
+                    let _ = errors.push(ActuatorError {
                         force_mn2: bound::force_variance(touching, f_raw, raw),
-                        // Out of contact the force is 0, offset or not.
-                        shared_mn: if touching {
-                            transmission * e.rest_offset_kpa
-                        } else {
-                            T::zero()
-                        },
                         stiffness: e.stiffness,
-                    };
+                    });
                 }
                 None => status |= Status::NO_ERROR_MODEL,
             }
@@ -301,38 +298,37 @@ impl<T: Real> Estimator<T> {
         // eq. 5, in mN and mN·mm
         let w = self.geometry.wrench(forces_mn.get(..n).unwrap_or(&[]));
         estimate.wrench = Wrench::of([w[0], w[1], w[2] * milli, w[3] * milli]);
-        let errors = errors.get(..n).unwrap_or(&[]);
+        let errors = errors.as_slice();
         if modelled {
             let var_w = bound::wrench_variance(self.geometry.rows(), errors);
             let micro = T::of(1e-6);
             estimate.wrench_sd = Wrench::of([
-                var_w[0].sqrt(),
-                var_w[1].sqrt(),
-                (var_w[2] * micro).sqrt(),
-                (var_w[3] * micro).sqrt(),
+                var_w[0].root(),
+                var_w[1].root(),
+                (var_w[2] * micro).root(),
+                (var_w[3] * micro).root(),
             ]);
         }
         // eqs. 8–9, in N, N·mm, mm and rad
         let k_task = self.geometry.stiffness(stiffness.get(..n).unwrap_or(&[]));
-        let solved = Ldlt4::factor(&k_task)
-            .filter(|ldlt| !(ldlt.condition_bound(&k_task) > T::of(MAX_CONDITION)));
-        match solved {
-            Some(ldlt) => {
+        match Ldlt4::factor(&k_task) {
+            Some(ldlt) if !(ldlt.condition_bound(&k_task) > T::of(MAX_CONDITION)) => {
                 let u = ldlt.solve(&(w * milli));
                 estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
                 let lever = settings.lever_mm;
-                estimate.tip_mm = tip_mm(&u, lever);
+                let [tx, ty] = tip_vector_mm(&u, lever);
+                estimate.tip_mm = (tx * tx + ty * ty).root();
                 if modelled {
                     let spread = bound::spread(self.geometry.rows(), &ldlt, &u, errors, lever);
                     let d = spread.deflection;
                     estimate.deflection_sd =
-                        Deflection::of([d[0].sqrt(), d[1].sqrt(), d[2].sqrt(), d[3].sqrt()]);
-                    let tip = bound::tip_spread(tip_vector_mm(&u, lever), spread.tip);
+                        Deflection::of([d[0].root(), d[1].root(), d[2].root(), d[3].root()]);
+                    let tip = bound::tip_spread([tx, ty], spread.tip);
                     estimate.tip_bound_mm = tip.bound(T::of(TIP_BOUND_Z));
                     estimate.alarm_bound_mm = tip.bound(settings.alarm_z);
                 }
             }
-            None => status |= Status::ILL_CONDITIONED,
+            _ => status |= Status::ILL_CONDITIONED,
         }
         let forces = forces_mn.get(..n).unwrap_or(&[]);
         let finite = forces.iter().chain(w.iter()).all(|x| x.is_finite());
@@ -359,5 +355,5 @@ pub fn tip_vector_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> [T; 2] {
 /// Needle-tip deflection at the target: the length of [`tip_vector_mm`].
 pub fn tip_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> T {
     let [x, y] = tip_vector_mm(u, lever_mm);
-    (x * x + y * y).sqrt()
+    (x * x + y * y).root()
 }

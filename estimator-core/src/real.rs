@@ -14,6 +14,11 @@ pub trait Real: RealField + Copy + Default + Serialize + DeserializeOwned + 'sta
     fn to_f64(self) -> f64;
     /// Not-a-number: the value of every quantity that could not be computed.
     fn nan() -> Self;
+    /// The square root, correctly rounded as IEEE 754 requires: the FPU's
+    /// own instruction where the device has one, else libm's. Both round
+    /// correctly, so the bits are the same on the host and the device; on
+    /// the Cortex-M7 the instruction is one of libm's sixty.
+    fn root(self) -> Self;
 }
 
 impl Real for f32 {
@@ -26,6 +31,31 @@ impl Real for f32 {
     fn nan() -> Self {
         f32::NAN
     }
+    fn root(self) -> Self {
+        sqrt_f32(self)
+    }
+}
+
+/// `VSQRT.F32`: every hard-float ARM target has an FPU that has it.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+fn sqrt_f32(x: f32) -> f32 {
+    let root: f32;
+    // SAFETY: one FPU instruction from one register to another; it touches
+    // no memory, no stack and no flags.
+    unsafe {
+        core::arch::asm!(
+            "vsqrt.f32 {root}, {x}",
+            root = lateout(sreg) root,
+            x = in(sreg) x,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+    }
+    root
+}
+
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+fn sqrt_f32(x: f32) -> f32 {
+    libm::sqrtf(x)
 }
 
 impl Real for f64 {
@@ -37,5 +67,8 @@ impl Real for f64 {
     }
     fn nan() -> Self {
         f64::NAN
+    }
+    fn root(self) -> Self {
+        libm::sqrt(self)
     }
 }

@@ -165,11 +165,10 @@ fn each_error_source_widens_the_bound() {
     // Hysteresis while moving is not in the bound of a step.
     let moving = bound_with(&|l| l.hysteresis_kpa = 3.0);
     assert_eq!(moving.tip_bound_mm, base.tip_bound_mm);
-    // The offset at rest is one error shared by all: the same offset on
-    // actuators of the same `a` on opposite sides pushes no net wrench.
+    // An offset at rest on every actuator is counted as independent ones:
+    // wider than need be (it would largely cancel in H f), never narrower.
     let common = bound_with(&|l| l.p_int_residual_kpa = -0.1);
-    assert!((common.tip_bound_mm - base.tip_bound_mm).abs() < 1e-9);
-    assert!((common.wrench_sd.fx_mn - base.wrench_sd.fx_mn).abs() < 1e-9);
+    assert!(common.tip_bound_mm > wider[1].tip_bound_mm);
 }
 
 #[test]
@@ -189,19 +188,39 @@ fn a_light_contact_below_the_threshold_widens_the_bound() {
     // ...but under the light one, the missed force is in the bound.
     assert!(light.wrench_sd.fy_mn > 2.0 * free.wrench_sd.fy_mn);
     assert!(light.tip_bound_mm > free.tip_bound_mm);
-    // Its variance is at least the missed force squared.
+    // Its variance is the missed force squared and the noise's.
     let raw = 25.0;
     let f = 0.8 * threshold;
-    assert!(bound::force_variance(false, f, raw) >= f * f + 0.5 * raw);
+    assert_eq!(bound::force_variance(false, f, raw), f * f + raw);
     // Far below zero the membrane is surely free; in contact, the noise alone.
-    assert!(bound::force_variance(false, -10.0 * raw.sqrt(), raw) < 0.01 * raw);
+    assert_eq!(bound::force_variance(false, -3.0 * raw.sqrt(), raw), 0.0);
     assert_eq!(bound::force_variance(true, f, raw), raw);
-    // Continuous through zero.
-    let (below, above) = (
-        bound::force_variance(false, -1e-9, raw),
-        bound::force_variance(false, 1e-9, raw),
-    );
-    assert!((below - above).abs() < 1e-6 && (below - 0.5 * raw).abs() < 1e-6);
+    // At zero, half the noise's: as likely pressing as not.
+    assert_eq!(bound::force_variance(false, 0.0, raw), 0.5 * raw);
+    // Never below the exact mean square of max(0, f + e) above −2σ.
+    let exact = |x: f64| {
+        // E[max(0, x + Z)²] by the trapezoid rule over ±8σ.
+        let (n, lo, hi) = (20_000, -8.0, 8.0);
+        let dz = (hi - lo) / n as f64;
+        (0..=n)
+            .map(|i| {
+                let z: f64 = lo + dz * i as f64;
+                let w = if i == 0 || i == n { 0.5 } else { 1.0 };
+                w * (x + z).max(0.0).powi(2) * (-z * z / 2.0).exp()
+            })
+            .sum::<f64>()
+            * dz
+            / (std::f64::consts::TAU).sqrt()
+    };
+    for x in [-1.9, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 4.0] {
+        let got = bound::force_variance(false, x, 1.0);
+        assert!(got >= exact(x) - 1e-9, "x {x}: {got} < {}", exact(x));
+    }
+    // Beyond, what is left out is under 1 % of σ².
+    for x in [-2.0, -2.5, -4.0] {
+        let got = bound::force_variance(false, x, 1.0);
+        assert!(exact(x) - got < 0.01, "x {x}");
+    }
 }
 
 #[test]

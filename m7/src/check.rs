@@ -18,7 +18,8 @@
 //! through a ≈ 50 mN/kPa: 5 mN of force; times the 3.5 mm ring offset:
 //! 0.0175 N·mm of torque; through k ≈ 0.5 N/mm: 0.01 mm; through the
 //! rotational stiffness k r² ≈ 6 N·mm/rad: 3e-3 rad; at the 12.5 mm lever:
-//! 0.05 mm of tip), so running in f32 loses nothing that matters.
+//! 0.05 mm of tip), so running in f32 loses nothing that matters. A
+//! standard deviation or a bound takes the tolerance of its quantity.
 
 use crate::{say::say, vectors::Outcome};
 
@@ -41,7 +42,7 @@ const fn spec(name: &'static str, value: fn(&Outcome<f64>, usize) -> f64, tol: f
     }
 }
 
-const SPECS: [Spec; 10] = [
+const SPECS: [Spec; 20] = [
     Spec {
         name: "forces_mn",
         value: |o, i| o.forces_mn[i],
@@ -57,6 +58,16 @@ const SPECS: [Spec; 10] = [
     spec("thx_rad", |o, _| o.deflection[2], 3e-5),
     spec("thy_rad", |o, _| o.deflection[3], 3e-5),
     spec("tip_mm", |o, _| o.tip_mm, 5e-4),
+    spec("tip_bound_mm", |o, _| o.tip_bound_mm, 5e-4),
+    spec("alarm_bound_mm", |o, _| o.alarm_bound_mm, 5e-4),
+    spec("fx_sd_mn", |o, _| o.wrench_sd[0], 0.05),
+    spec("fy_sd_mn", |o, _| o.wrench_sd[1], 0.05),
+    spec("tx_sd_nmm", |o, _| o.wrench_sd[2], 1.75e-4),
+    spec("ty_sd_nmm", |o, _| o.wrench_sd[3], 1.75e-4),
+    spec("dx_sd_mm", |o, _| o.deflection_sd[0], 1e-4),
+    spec("dy_sd_mm", |o, _| o.deflection_sd[1], 1e-4),
+    spec("thx_sd_rad", |o, _| o.deflection_sd[2], 3e-5),
+    spec("thy_sd_rad", |o, _| o.deflection_sd[3], 3e-5),
 ];
 
 /// Largest differences so far, per quantity.
@@ -94,6 +105,10 @@ fn widen(o: &Outcome<f32>) -> Outcome<f64> {
         wrench: o.wrench.map(f64::from),
         deflection: o.deflection.map(f64::from),
         tip_mm: f64::from(o.tip_mm),
+        tip_bound_mm: f64::from(o.tip_bound_mm),
+        alarm_bound_mm: f64::from(o.alarm_bound_mm),
+        wrench_sd: o.wrench_sd.map(f64::from),
+        deflection_sd: o.deflection_sd.map(f64::from),
         alarm: o.alarm,
         status: o.status,
     }

@@ -35,7 +35,7 @@ static STEPS: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/steps.postcard")
 static BLOB: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/calibration.postcard"));
 
 /// Calibrations the step vectors use: the first ones of `CALIBRATIONS`.
-const ESTIMATORS: usize = 2;
+const ESTIMATORS: usize = 3;
 /// Mismatches printed in full; the rest are only counted.
 const SHOWN: u32 = 20;
 

@@ -5,8 +5,9 @@
 
 /// The paint.
 const PATTERN: u32 = 0xCCCC_CCCC;
-/// Bytes painted below the caller: far more than any operation here needs.
-const WINDOW: usize = 32 * 1024;
+/// Bytes painted below the caller: twice the largest budget, so that an
+/// operation over its budget is measured, not lost.
+const WINDOW: usize = 64 * 1024;
 
 /// The operation needed more than the painted window.
 #[derive(Debug, Clone, Copy)]

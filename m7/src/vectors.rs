@@ -2,7 +2,9 @@
 //! the M7. Both include this one file, so its layout is defined once; each
 //! file in `OUT_DIR` is a plain sequence of postcard values.
 
-use estimator_core::{Calibration, CalibrationError, Estimate, MAX_ACTUATORS, Reading, Real};
+use estimator_core::{
+    Calibration, CalibrationError, Deflection, Estimate, MAX_ACTUATORS, Reading, Real, Wrench,
+};
 use heapless::{String, Vec};
 use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
 use serde::{Deserialize, Serialize};
@@ -98,6 +100,14 @@ pub struct Outcome<T: Real> {
     pub deflection: [T; 4],
     /// Tip deflection (mm).
     pub tip_mm: T,
+    /// Its 95 % bound (mm).
+    pub tip_bound_mm: T,
+    /// Its bound at the settings' alarm confidence (mm).
+    pub alarm_bound_mm: T,
+    /// Standard deviations of the wrench, as `wrench`.
+    pub wrench_sd: [T; 4],
+    /// Standard deviations of the deflection, as `deflection`.
+    pub deflection_sd: [T; 4],
     /// The alarm.
     pub alarm: bool,
     /// Status bits.
@@ -107,13 +117,18 @@ pub struct Outcome<T: Real> {
 impl<T: Real> Outcome<T> {
     /// Captures `e`.
     pub fn of(e: &Estimate<T>) -> Self {
-        let (w, d) = (&e.wrench, &e.deflection);
+        let w = |w: &Wrench<T>| [w.fx_mn, w.fy_mn, w.tx_nmm, w.ty_nmm];
+        let d = |d: &Deflection<T>| [d.dx_mm, d.dy_mm, d.thx_rad, d.thy_rad];
         Self {
             contact: e.contact,
             forces_mn: e.forces_mn,
-            wrench: [w.fx_mn, w.fy_mn, w.tx_nmm, w.ty_nmm],
-            deflection: [d.dx_mm, d.dy_mm, d.thx_rad, d.thy_rad],
+            wrench: w(&e.wrench),
+            deflection: d(&e.deflection),
             tip_mm: e.tip_mm,
+            tip_bound_mm: e.tip_bound_mm,
+            alarm_bound_mm: e.alarm_bound_mm,
+            wrench_sd: w(&e.wrench_sd),
+            deflection_sd: d(&e.deflection_sd),
             alarm: e.alarm,
             status: e.status.bits(),
         }
