@@ -36,9 +36,10 @@ pub const TIP_BOUND_Z: f64 = 1.644_853_626_951_472_2;
 /// square about 0 is `f₊² + σ² h(f/σ)`, with `h` rising from 0 (far below
 /// zero: surely free) through ½ (at zero) to 1 (far above: a light contact
 /// under the threshold, missed). Taken as `h = 1` above zero and
-/// `h = max(0, ½ − y/8)`, `y = f²/σ²`, below: never below the exact value
-/// but from −2σ down, where that is under 1 % of σ², and no division. A
-/// force declared in contact just above the threshold may also be a free
+/// `h = max(0, 1 − y/4)`, `y = f²/σ²`, below: continuous, never below the
+/// exact value but from −2σ down, where that is under 1 % of σ², and no
+/// division (on the device every instruction of the step counts). A force
+/// declared in contact just above the threshold may also be a free
 /// membrane reading noise; the threshold (the noise floor) makes that
 /// rare, and no term is added for it.
 pub fn force_variance<T: Real>(contact: bool, f_raw_mn: T, raw_variance: T) -> T {
@@ -49,7 +50,7 @@ pub fn force_variance<T: Real>(contact: bool, f_raw_mn: T, raw_variance: T) -> T
     if f_raw_mn > T::zero() {
         return f2 + raw_variance;
     }
-    let below = raw_variance * T::of(0.5) - f2 * T::of(0.125);
+    let below = raw_variance - f2 * T::of(0.25);
     if below > T::zero() { below } else { T::zero() }
 }
 

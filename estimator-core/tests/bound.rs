@@ -195,8 +195,12 @@ fn a_light_contact_below_the_threshold_widens_the_bound() {
     // Far below zero the membrane is surely free; in contact, the noise alone.
     assert_eq!(bound::force_variance(false, -3.0 * raw.sqrt(), raw), 0.0);
     assert_eq!(bound::force_variance(true, f, raw), raw);
-    // At zero, half the noise's: as likely pressing as not.
-    assert_eq!(bound::force_variance(false, 0.0, raw), 0.5 * raw);
+    // Continuous through zero.
+    let (below, above) = (
+        bound::force_variance(false, -1e-6, raw),
+        bound::force_variance(false, 1e-6, raw),
+    );
+    assert!((below - above).abs() < 1e-9 && (above - raw).abs() < 1e-9);
     // Never below the exact mean square of max(0, f + e) above −2σ.
     let exact = |x: f64| {
         // E[max(0, x + Z)²] by the trapezoid rule over ±8σ.

@@ -334,3 +334,136 @@ fn evaluate_splits_a_wrench_when_no_actuator_forces_are_given() {
     let f1 = v["f1_mn"]["mae"].as_f64().unwrap();
     assert!(f1 > 300.0 && f1 < 600.0, "{f1}");
 }
+
+#[test]
+fn evaluate_judges_the_bound_and_both_alarms() {
+    let dir = tempfile::tempdir().unwrap();
+    let trial = sample("rot_1.csv.gz");
+    let (out, est) = estimate(dir.path(), Path::new(&trial));
+    assert!(out.status.success());
+    let args = |json: bool| {
+        let mut a = vec![
+            "evaluate".to_string(),
+            "--estimates".into(),
+            est.display().to_string(),
+            "--reference".into(),
+            trial.clone(),
+        ];
+        if json {
+            a.push("--json".into());
+        }
+        a
+    };
+    let run = |json: bool| {
+        let a = args(json);
+        otosense(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let out = run(true);
+    assert!(out.status.success(), "{out:?}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let coverage = v["tip_bound_mm"]["coverage"].as_f64().unwrap();
+    assert!((0.93..=0.995).contains(&coverage), "{coverage}");
+    let margin = v["tip_bound_mm"]["mean_margin_mm"].as_f64().unwrap();
+    let (mae, sd) = (
+        v["tip_mm"]["mae"].as_f64().unwrap(),
+        v["tip_mm"]["sd"].as_f64().unwrap(),
+    );
+    let rms = (mae * mae + sd * sd).sqrt();
+    assert!(
+        margin > rms && margin <= 3.0 * rms,
+        "{margin} against rms {rms}"
+    );
+    assert_eq!(v["tip_bound_mm"]["rows"], 2001);
+    let (alarm, point) = (&v["alarm"], &v["point_alarm"]);
+    // rot_1 goes beyond the radius: both alarms see the same rows.
+    assert!(alarm["unsafe_rows"].as_u64().unwrap() > 100);
+    assert_eq!(alarm["unsafe_rows"], point["unsafe_rows"]);
+    assert_eq!(alarm["inside_rows"], point["inside_rows"]);
+    // The bound's alarm misses nothing; the point estimate's does.
+    assert_eq!(alarm["missed"], 0);
+    assert!(point["missed"].as_u64().unwrap() > 0);
+    // The latch starts raised: 19 rows at least, for both.
+    assert!(point["false_alarms"].as_u64().unwrap() >= 19);
+    let table = String::from_utf8_lossy(&run(false).stdout).to_string();
+    for line in [
+        "tip bound  coverage",
+        "alarm       missed 0 of",
+        "point alarm missed",
+    ] {
+        assert!(table.contains(line), "{line} in:\n{table}");
+    }
+}
+
+#[test]
+fn estimates_carry_the_bound_and_the_standard_deviations() {
+    let dir = tempfile::tempdir().unwrap();
+    let trial = sample("trans_1.csv.gz");
+    let (out, est) = estimate(dir.path(), Path::new(&trial));
+    assert!(out.status.success());
+    let t = otosense::table::Table::read(&est).unwrap();
+    let column = |name: &str| t.header.require(name).unwrap();
+    let (tip, bound) = (column("tip_mm"), column("tip_bound_mm"));
+    let sds = [
+        "fx_sd_mn",
+        "fy_sd_mn",
+        "tx_sd_nmm",
+        "ty_sd_nmm",
+        "dx_sd_mm",
+        "dy_sd_mm",
+        "thx_sd_deg",
+        "thy_sd_deg",
+    ]
+    .map(column);
+    for r in 0..t.rows.len() {
+        let (tip, bound) = (t.number(r, tip).unwrap(), t.number(r, bound).unwrap());
+        assert!(bound > tip && bound < tip + 0.2, "row {r}: {tip} {bound}");
+        for &c in &sds {
+            assert!(t.number(r, c).unwrap() > 0.0, "row {r} column {c}");
+        }
+    }
+}
+
+#[test]
+fn a_calibration_without_error_model_estimates_but_never_reads_safe() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(sample("calibration.toml")).unwrap();
+    // Every [[actuator.error_model]] table dropped: a file from before them.
+    let mut old = String::new();
+    let mut skipping = false;
+    for line in text.lines() {
+        if line.starts_with('[') {
+            skipping = line == "[[actuator.error_model]]";
+        }
+        if !skipping {
+            old += line;
+            old.push('\n');
+        }
+    }
+    assert!(!old.contains("error_model") && old.len() < text.len() / 2);
+    let cal = write(dir.path(), "old.toml", old.as_bytes());
+    let trial = sample("trans_1.csv.gz");
+    let out_path = dir.path().join("e.csv");
+    let out = otosense(&[
+        "estimate",
+        "--calibration",
+        cal.to_str().unwrap(),
+        "--input",
+        &trial,
+        "-o",
+        out_path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{out:?}");
+    let t = otosense::table::Table::read(&out_path).unwrap();
+    let (tip, bound, alarm) = (
+        t.header.require("tip_mm").unwrap(),
+        t.header.require("tip_bound_mm").unwrap(),
+        t.header.require("alarm").unwrap(),
+    );
+    let status = t.header.require("status").unwrap();
+    for r in 0..t.rows.len() {
+        assert!(t.number(r, tip).unwrap() >= 0.0, "the estimate stands");
+        assert_eq!(t.cell(r, bound).unwrap(), None, "no bound is invented");
+        assert_eq!(t.number(r, alarm).unwrap(), 1.0);
+        assert_eq!(&t.rows[r].1[status], b"no_error_model");
+    }
+}

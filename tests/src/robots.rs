@@ -522,6 +522,17 @@ pub fn judge(robot: &Robot, dir: &Path, settings: &Settings<f32>) -> Judgement {
     let (inflation, loading) = robot.characterise(dir);
     let calibration = dir.join("calibration.toml");
     calibrate::run(&inflation, &loading, None, &calibration).expect("calibrate");
+    judge_trials(&calibration, &robot.trials(dir), dir, settings)
+}
+
+/// Estimates each of `trials` (with reference deflections) with
+/// `calibration` and `settings` into `dir`, and evaluates them together.
+pub fn judge_trials(
+    calibration: &Path,
+    trials: &[PathBuf],
+    dir: &Path,
+    settings: &Settings<f32>,
+) -> Judgement {
     let geometry = estimator_core::Geometry::paper();
     let empty = AlarmCheck {
         unsafe_rows: 0,
@@ -531,11 +542,11 @@ pub fn judge(robot: &Robot, dir: &Path, settings: &Settings<f32>) -> Judgement {
     };
     let (mut alarm, mut point_alarm) = (empty, empty);
     let (mut rows, mut covered, mut margin, mut squares, mut tip_rows) = (0, 0.0, 0.0, 0.0, 0.0);
-    for trial in robot.trials(dir) {
-        let output = trial.with_extension("estimates.csv");
-        estimate::run(&calibration, &trial, &output, settings, Zero::Auto).expect("estimate");
+    for (k, trial) in trials.iter().enumerate() {
+        let output = dir.join(format!("{k}.estimates.csv"));
+        estimate::run(calibration, trial, &output, settings, Zero::Auto).expect("estimate");
         let e: Evaluation =
-            evaluate::evaluate(&output, &trial, &geometry, settings).expect("evaluate");
+            evaluate::evaluate(&output, trial, &geometry, settings).expect("evaluate");
         let (Some(b), Some(t), Some(a), Some(p)) = (e.bound, e.tip, e.alarm, e.point_alarm) else {
             panic!("{}: no bound or tip in the evaluation", trial.display());
         };

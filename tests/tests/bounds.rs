@@ -1,16 +1,19 @@
-//! The error bounds judged on robots the project was not built on
-//! (`system_tests::robots`): per robot, calibrate → estimate → evaluate
-//! with the device's default settings, and the criteria — the
+//! The error bounds judged on the sample and on robots the project was not
+//! built on (`system_tests::robots`): per robot, calibrate → estimate →
+//! evaluate with the device's default settings, and the criteria — the
 //! 95 % bound covers 93–99.5 % of rows, its mean margin is at most 3× the
 //! tip's RMS error, no unsafe row goes without the alarm, and at most 2 %
 //! of the rows 0.25 mm or more inside the radius have it. The point-estimate
 //! alarm on the same rows is printed beside it (`--nocapture`).
 
 use estimator_core::Settings;
-use system_tests::robots::{judge, robots};
+use system_tests::{
+    robots::{Judgement, judge, judge_trials, robots},
+    sample,
+};
 
 #[test]
-fn the_bound_and_its_alarm_hold_on_robots_never_seen() {
+fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
     let settings = Settings::default();
     println!(
         "{:<14} {:>9} {:>10} {:>9} {:>8} {:>15} {:>15} {:>15} {:>15}",
@@ -24,23 +27,42 @@ fn the_bound_and_its_alarm_hold_on_robots_never_seen() {
         "bound false",
         "point false"
     );
-    let mut failures = Vec::new();
     // OTOSENSE_ROBOTS_DIR keeps each robot's recordings and estimates there.
     let keep = std::env::var_os("OTOSENSE_ROBOTS_DIR").map(std::path::PathBuf::from);
-    for robot in robots() {
-        let temporary = tempfile::tempdir().unwrap();
+    let temporary = tempfile::tempdir().unwrap();
+    let dir_for = |name: &str| {
         let dir = match &keep {
-            Some(root) => root.join(robot.name.replace(' ', "_")),
-            None => temporary.path().to_path_buf(),
+            Some(root) => root.join(name.replace(' ', "_")),
+            None => temporary.path().join(name.replace(' ', "_")),
         };
         std::fs::create_dir_all(&dir).unwrap();
-        let j = judge(&robot, &dir, &settings);
+        dir
+    };
+    // The sample with its shipped calibration, then our robots.
+    let trials: Vec<_> = [
+        "trans_1", "trans_2", "trans_3", "trans_4", "trans_5", "trans_6",
+    ]
+    .iter()
+    .chain(&["rot_1", "rot_2", "rot_3"])
+    .map(|t| sample(&format!("{t}.csv.gz")))
+    .collect();
+    let calibration = sample("calibration.toml");
+    let mut judged: Vec<(String, Judgement)> = vec![(
+        "sample".into(),
+        judge_trials(&calibration, &trials, &dir_for("sample"), &settings),
+    )];
+    for robot in robots() {
+        let j = judge(&robot, &dir_for(robot.name), &settings);
+        judged.push((robot.name.into(), j));
+    }
+    let mut failures = Vec::new();
+    for (name, j) in &judged {
         let share = |c: &otosense::cmd::evaluate::AlarmCheck| {
             c.false_alarms as f64 / c.inside_rows.max(1) as f64
         };
         println!(
             "{:<14} {:>8.2}% {:>10.4} {:>9.4} {:>8.2} {:>9}/{:<5} {:>9}/{:<5} {:>8.2}% {:>5} {:>8.2}% {:>5}",
-            robot.name,
+            name,
             100.0 * j.coverage,
             j.mean_margin_mm,
             j.tip_rms_mm,
@@ -55,26 +77,22 @@ fn the_bound_and_its_alarm_hold_on_robots_never_seen() {
             j.point_alarm.false_alarms,
         );
         if !(0.93..=0.995).contains(&j.coverage) {
-            failures.push(format!("{}: coverage {:.4}", robot.name, j.coverage));
+            failures.push(format!("{}: coverage {:.4}", name, j.coverage));
         }
         if !(j.mean_margin_mm <= 3.0 * j.tip_rms_mm) {
             failures.push(format!(
                 "{}: margin {:.4} mm over 3× rms {:.4}",
-                robot.name, j.mean_margin_mm, j.tip_rms_mm
+                name, j.mean_margin_mm, j.tip_rms_mm
             ));
         }
         if j.alarm.unsafe_rows == 0 || j.alarm.missed != 0 {
             failures.push(format!(
                 "{}: {} of {} unsafe rows missed",
-                robot.name, j.alarm.missed, j.alarm.unsafe_rows
+                name, j.alarm.missed, j.alarm.unsafe_rows
             ));
         }
         if !(share(&j.alarm) <= 0.02) {
-            failures.push(format!(
-                "{}: false alarms {:.4}",
-                robot.name,
-                share(&j.alarm)
-            ));
+            failures.push(format!("{}: false alarms {:.4}", name, share(&j.alarm)));
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");

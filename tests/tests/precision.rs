@@ -5,7 +5,7 @@ use estimator_core::{Estimate, Estimator, Reading, Real, Settings};
 use otosense::table::Table;
 use system_tests::{TRIALS, sample};
 
-fn quantities<T: Real>(e: &Estimate<T>) -> [f64; 15] {
+fn quantities<T: Real>(e: &Estimate<T>) -> [f64; 18] {
     let f = |i: usize| e.forces_mn[i].to_f64();
     [
         f(0),
@@ -23,18 +23,39 @@ fn quantities<T: Real>(e: &Estimate<T>) -> [f64; 15] {
         e.deflection.thx_rad.to_f64().to_degrees(),
         e.deflection.thy_rad.to_f64().to_degrees(),
         e.tip_mm.to_f64(),
+        e.tip_bound_mm.to_f64(),
+        e.wrench_sd.fx_mn.to_f64(),
+        e.deflection_sd.dx_mm.to_f64(),
     ]
 }
 
-const NAMES: [&str; 15] = [
-    "f1_mn", "f2_mn", "f3_mn", "f4_mn", "f5_mn", "f6_mn", "fx_mn", "fy_mn", "tx_nmm", "ty_nmm",
-    "dx_mm", "dy_mm", "thx_deg", "thy_deg", "tip_mm",
+const NAMES: [&str; 18] = [
+    "f1_mn",
+    "f2_mn",
+    "f3_mn",
+    "f4_mn",
+    "f5_mn",
+    "f6_mn",
+    "fx_mn",
+    "fy_mn",
+    "tx_nmm",
+    "ty_nmm",
+    "dx_mm",
+    "dy_mm",
+    "thx_deg",
+    "thy_deg",
+    "tip_mm",
+    "tip_bound_mm",
+    "fx_sd_mn",
+    "dx_sd_mm",
 ];
 
 /// Largest tolerated |f32 − f64| per quantity: far below the sensor's own
-/// noise (0.1 kPa ≈ 5 mN, the paper's 0.11 mm deflection error).
-const TOLERANCE: [f64; 15] = [
-    0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 1e-4, 1e-4, 1e-5, 1e-5, 1e-3, 1e-3, 1e-4,
+/// noise (0.1 kPa ≈ 5 mN, the paper's 0.11 mm deflection error); a bound
+/// or a deviation that of its quantity.
+const TOLERANCE: [f64; 18] = [
+    0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 1e-4, 1e-4, 1e-5, 1e-5, 1e-3, 1e-3, 1e-4, 1e-4,
+    0.01, 1e-5,
 ];
 
 #[test]
@@ -43,7 +64,7 @@ fn single_precision_matches_the_double_reference() {
         calfile::parse(&std::fs::read_to_string(sample("calibration.toml")).unwrap()).unwrap();
     let e64 = cal.clone();
     let e32 = Estimator::<f32>::new(cal.calibration().cast()).unwrap();
-    let mut worst = [0.0f64; 15];
+    let mut worst = [0.0f64; 18];
     let (mut rows, mut contact_flips, mut alarm_flips) = (0, 0, 0);
     for trial in TRIALS {
         let t = Table::read(&sample(&format!("{trial}.csv.gz"))).unwrap();
