@@ -20,6 +20,15 @@
 //! values = [...]                               # kPa above ambient
 //! slopes = [...]                               # kPa/µL
 //! # likewise transmission_mn_per_kpa (mN/kPa) and stiffness_n_per_mm (N/mm)
+//!
+//! [[actuator.error_model]]  # one per loading level, at most 6; none in a
+//! volume_ul = 285.0         # file from before them (its bounds unknown)
+//! pressure_noise_kpa = 0.10
+//! p_int_residual_kpa = -0.03
+//! hysteresis_kpa = 0.30
+//! force_residual_mn = 0.0
+//! transmission_sd_mn_per_kpa = 0.25
+//! stiffness_sd_n_per_mm = 0.0005
 //! ```
 
 pub use estimator_core;

@@ -209,3 +209,120 @@ fn bad_data_is_refused_with_the_reason() {
         Some(FitError::TooManyLevels)
     );
 }
+
+/// Free sweeps that read `h` kPa high while inflating and low while deflating.
+fn hysteretic_sweeps(h: f64, sigma: f64, noise: &mut Noise) -> Vec<InflationSample> {
+    let mut out = Vec::new();
+    for _ in 0..2 {
+        let up = (0..=400).map(|i| (VMAX * f64::from(i) / 400.0, h));
+        let down = (0..400).rev().map(|i| (VMAX * f64::from(i) / 400.0, -h));
+        for (v, offset) in up.chain(down) {
+            out.push(InflationSample {
+                volume_ul: v,
+                pressure_kpa: AMBIENT + gauge(v) + offset + sigma * noise.normal(),
+            });
+        }
+    }
+    out
+}
+
+#[test]
+fn the_error_model_measures_noise_hysteresis_and_the_fits() {
+    let mut noise = Noise(5);
+    let inflation = hysteretic_sweeps(0.3, 0.1, &mut noise);
+    let levels = [285.0, 380.0, 475.0, 570.0, 665.0];
+    let (act, _) = fit_actuator(90.0, 3.5, &inflation, &loading(&levels, &mut noise)).unwrap();
+    let model = &act.error_model;
+    assert_eq!(model.len(), 5);
+    for (l, &v) in model.iter().zip(&levels) {
+        assert_eq!(l.volume_ul, v);
+        // The loading's pressure noise is 0.05 kPa (σ of the sum of 12 uniforms).
+        assert!(
+            (l.pressure_noise_kpa / 0.05 - 1.0).abs() < 0.15,
+            "{}",
+            l.pressure_noise_kpa
+        );
+        assert!(
+            (l.hysteresis_kpa / 0.3 - 1.0).abs() < 0.1,
+            "{}",
+            l.hysteresis_kpa
+        );
+        // The truth is the model: what is left is sampling error.
+        assert!(
+            l.p_int_residual_kpa.abs() < 0.05,
+            "{}",
+            l.p_int_residual_kpa
+        );
+        assert!(l.force_residual_mn < 1.0, "{}", l.force_residual_mn);
+        assert!(l.transmission_sd_mn_per_kpa < 0.02 * a_true(v));
+        assert!(l.stiffness_sd_n_per_mm < 0.02 * k_true(v));
+        // …and each deviation covers the fit's actual error.
+        let ea = (act.transmission_mn_per_kpa.eval(v) - a_true(v)).abs();
+        assert!(ea < 4.0 * l.transmission_sd_mn_per_kpa, "a at {v}: {ea}");
+    }
+}
+
+#[test]
+fn a_bias_of_p_int_at_rest_and_a_curved_force_show_in_the_model() {
+    let mut noise = Noise(6);
+    let inflation = sweeps(2, 0.1, &mut noise);
+    let mut load = loading(&[300.0, 500.0, 650.0], &mut noise);
+    for s in load.iter_mut() {
+        if s.volume_ul == 500.0 {
+            // 0.2 kPa more at rest, as a hysteresis that stays would give.
+            s.pressure_kpa += 0.2;
+        } else if s.volume_ul == 650.0 {
+            // Force 10 % stiffer at full compression than a line allows.
+            s.force_mn *= 1.0 + 0.1 * s.compression_mm * s.compression_mm;
+        }
+    }
+    let (act, _) = fit_actuator(90.0, 3.5, &inflation, &load).unwrap();
+    let at = |v: f64| act.error_model.iter().find(|l| l.volume_ul == v).unwrap();
+    assert!((at(500.0).p_int_residual_kpa - 0.2).abs() < 0.05);
+    assert!(at(300.0).p_int_residual_kpa.abs() < 0.05);
+    let (straight, curved) = (at(300.0), at(650.0));
+    assert!(curved.force_residual_mn > 3.0 * straight.force_residual_mn.max(0.5));
+    assert!(curved.stiffness_sd_n_per_mm > 5.0 * straight.stiffness_sd_n_per_mm);
+}
+
+#[test]
+fn the_transmission_is_not_flattened_by_pressure_noise() {
+    // A soft level: 1 mm of compression moves the pressure by only 3 kPa,
+    // so 0.3 kPa of noise would flatten a plain least-squares slope by 11 %.
+    let mut noise = Noise(7);
+    let inflation = sweeps(2, 0.1, &mut noise);
+    let v = 400.0;
+    let (a, k) = (60.0, 0.18);
+    let mut load = Vec::new();
+    for _ in 0..4 {
+        for i in (0..=100).chain((0..100).rev()) {
+            let c = f64::from(i) / 100.0;
+            let f = k * c * 1e3;
+            load.push(LoadingSample {
+                volume_ul: v,
+                pressure_kpa: AMBIENT + gauge(v) + f / a + 0.3 * noise.normal(),
+                force_mn: f + 2.0 * noise.normal(),
+                compression_mm: c,
+            });
+        }
+    }
+    let (act, report) = fit_actuator(0.0, 0.0, &inflation, &load).unwrap();
+    let fitted = act.transmission_mn_per_kpa.eval(v);
+    assert!((fitted / a - 1.0).abs() < 0.04, "a {fitted}");
+    let sd = act.error_model[0].transmission_sd_mn_per_kpa;
+    assert!((fitted - a).abs() < 3.0 * sd, "{fitted} ± {sd}");
+    assert_eq!(report.levels[0].transmission_mn_per_kpa, fitted);
+}
+
+#[test]
+fn more_levels_than_the_model_holds_are_thinned_keeping_the_ends() {
+    let mut noise = Noise(8);
+    let inflation = sweeps(2, 0.1, &mut noise);
+    let levels: Vec<f64> = (0..9).map(|i| 280.0 + 50.0 * f64::from(i)).collect();
+    let (act, report) = fit_actuator(0.0, 0.0, &inflation, &loading(&levels, &mut noise)).unwrap();
+    assert_eq!(report.levels.len(), 9);
+    let kept: Vec<f64> = act.error_model.iter().map(|l| l.volume_ul).collect();
+    assert_eq!(kept.len(), estimator_core::error_model::MAX_ERROR_LEVELS);
+    assert_eq!((kept[0], kept[kept.len() - 1]), (280.0, 680.0));
+    assert!(kept.windows(2).all(|w| w[0] < w[1]));
+}
