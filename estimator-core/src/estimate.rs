@@ -1,15 +1,19 @@
 //! The estimate step (paper eqs. 4–10 and docs/interfaces.md "The estimator"): from each
 //! actuator's volume and pressure to contact, forces, wrench, deflection,
-//! needle-tip deflection and the alarm. Allocation-free and panic-free on
-//! any input; whatever cannot be trusted is flagged and raises the alarm.
+//! needle-tip deflection, their error bounds ([`crate::bound`]) and the
+//! alarm on the bound. Allocation-free and panic-free on any input;
+//! whatever cannot be trusted is flagged and raises the alarm.
 
 use bitflags::bitflags;
+use heapless::Vec;
 use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
 use crate::{
     MAX_ACTUATORS, Real, Settings,
+    bound::{self, ActuatorError, TIP_BOUND_Z},
     calibration::{Actuator, Calibration, CalibrationError},
+    error_model::errors_at,
     geometry::Geometry,
     ldlt::Ldlt4,
 };
@@ -26,22 +30,26 @@ bitflags! {
         const ILL_CONDITIONED = 1 << 2;
         /// A result came out non-finite although every input was valid.
         const NUMERIC_FAULT = 1 << 3;
+        /// The calibration has no error model (it predates them): the
+        /// bounds are unknown, so the alarm cannot judge them.
+        const NO_ERROR_MODEL = 1 << 4;
         /// A sensor repeats its reading to the bit: it has frozen
         /// ([`crate::plausibility`]).
-        const SENSOR_STUCK = 1 << 4;
+        const SENSOR_STUCK = 1 << 5;
         /// An actuator reads below its free-inflation curve beyond its
         /// noise: fluid lost, air, or a sensor offset ([`crate::plausibility`]).
-        const PRESSURE_IMPLAUSIBLE = 1 << 5;
+        const PRESSURE_IMPLAUSIBLE = 1 << 6;
     }
 }
 
 impl Status {
     /// Each flag with its name in estimate files (`status` column).
-    pub const NAMES: [(Status, &'static str); 6] = [
+    pub const NAMES: [(Status, &'static str); 7] = [
         (Status::SENSOR_FAULT, "sensor_fault"),
         (Status::VOLUME_OUT_OF_RANGE, "volume_out_of_range"),
         (Status::ILL_CONDITIONED, "ill_conditioned"),
         (Status::NUMERIC_FAULT, "numeric_fault"),
+        (Status::NO_ERROR_MODEL, "no_error_model"),
         (Status::SENSOR_STUCK, "sensor_stuck"),
         (Status::PRESSURE_IMPLAUSIBLE, "pressure_implausible"),
     ];
@@ -112,7 +120,18 @@ pub struct Estimate<T: Real> {
     pub deflection: Deflection<T>,
     /// Needle-tip deflection at the target (mm).
     pub tip_mm: T,
-    /// Unsafe tip deflection, or anything flagged in `status`.
+    /// Upper bound on the true tip deflection with 95 % probability,
+    /// one-sided (mm; INTERFACES.md §5.1).
+    pub tip_bound_mm: T,
+    /// The same bound at the settings' `alarm_z`: what the alarm rule and
+    /// its latch hold against the admissible radius (mm).
+    pub alarm_bound_mm: T,
+    /// Standard deviations of the wrench's components.
+    pub wrench_sd: Wrench<T>,
+    /// Standard deviations of the deflection's components.
+    pub deflection_sd: Deflection<T>,
+    /// The alarm bound beyond the admissible radius, or anything flagged
+    /// in `status`.
     pub alarm: bool,
     /// Why the estimate cannot be trusted; empty when it can.
     pub status: Status,
@@ -125,21 +144,39 @@ impl<T: Real> Estimate<T> {
         Self {
             contact: 0,
             forces_mn: [nan; MAX_ACTUATORS],
-            wrench: Wrench {
-                fx_mn: nan,
-                fy_mn: nan,
-                tx_nmm: nan,
-                ty_nmm: nan,
-            },
-            deflection: Deflection {
-                dx_mm: nan,
-                dy_mm: nan,
-                thx_rad: nan,
-                thy_rad: nan,
-            },
+            wrench: Wrench::of([nan; 4]),
+            deflection: Deflection::of([nan; 4]),
             tip_mm: nan,
+            tip_bound_mm: nan,
+            alarm_bound_mm: nan,
+            wrench_sd: Wrench::of([nan; 4]),
+            deflection_sd: Deflection::of([nan; 4]),
             alarm: true,
             status,
+        }
+    }
+}
+
+impl<T: Real> Wrench<T> {
+    /// From `[fx mN, fy mN, tx N·mm, ty N·mm]`.
+    pub fn of([fx_mn, fy_mn, tx_nmm, ty_nmm]: [T; 4]) -> Self {
+        Self {
+            fx_mn,
+            fy_mn,
+            tx_nmm,
+            ty_nmm,
+        }
+    }
+}
+
+impl<T: Real> Deflection<T> {
+    /// From `[dx mm, dy mm, thx rad, thy rad]`.
+    pub fn of([dx_mm, dy_mm, thx_rad, thy_rad]: [T; 4]) -> Self {
+        Self {
+            dx_mm,
+            dy_mm,
+            thx_rad,
+            thy_rad,
         }
     }
 }
@@ -191,7 +228,10 @@ impl<T: Real> Estimator<T> {
     /// transmission, mN) at volume `v` and pressure `p`; NaN for no such actuator.
     pub fn raw_force_mn(&self, i: usize, v: T, p: T) -> T {
         match (self.calibration.actuators.get(i), self.ambient_kpa.get(i)) {
-            (Some(a), Some(&ambient)) => raw_force_mn(a, ambient, v, p),
+            (Some(a), Some(&ambient)) => {
+                let (p_ext, transmission) = external_pressure(a, ambient, v, p);
+                transmission * p_ext
+            }
             _ => T::nan(),
         }
     }
@@ -209,13 +249,16 @@ impl<T: Real> Estimator<T> {
         }
     }
 
-    /// One estimate (docs/interfaces.md "The estimator").
+    /// One estimate (docs/interfaces.md "The estimator") with its error
+    /// bounds ("Error bounds").
     pub fn step(&self, settings: &Settings<T>, reading: &Reading<T>) -> Estimate<T> {
         let nan = T::nan();
         let mut status = Status::empty();
         let mut contact = 0u8;
         let mut forces_mn = [nan; MAX_ACTUATORS];
         let mut stiffness = [nan; MAX_ACTUATORS];
+        // Filled in order: used only when every actuator read well.
+        let mut errors: Vec<ActuatorError<T>, MAX_ACTUATORS> = Vec::new();
         let [pmin, pmax] = self.calibration.sensor_range_kpa;
         let inputs = reading.volumes_ul.iter().zip(&reading.pressures_kpa);
         let slots = forces_mn.iter_mut().zip(stiffness.iter_mut());
@@ -235,16 +278,32 @@ impl<T: Real> Estimator<T> {
             if !(v >= lo && v <= hi) {
                 status |= Status::VOLUME_OUT_OF_RANGE;
             }
-            let f_raw = raw_force_mn(a, ambient, v, p);
+            let (p_ext, transmission) = external_pressure(a, ambient, v, p);
+            let f_raw = transmission * p_ext;
             // eq. 10, with the noise floor as the default threshold
             let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);
-            if f_raw > threshold {
+            let touching = f_raw > threshold;
+            if touching {
                 contact |= 1 << i;
                 *force = f_raw;
             } else {
                 *force = T::zero();
             }
             *k = a.stiffness_n_per_mm.eval(v);
+            // The errors of eq. 4 and of `a`, at this volume.
+            match errors_at(&a.error_model, v) {
+                Some(e) => {
+                    let raw = transmission * transmission * e.pressure_kpa2
+                        + p_ext * p_ext * e.transmission
+                        + e.force_mn2;
+                    // At most one per actuator: the capacity holds them all.
+                    let _ = errors.push(ActuatorError {
+                        force_mn2: bound::force_variance(touching, f_raw, raw),
+                        stiffness: e.stiffness,
+                    });
+                }
+                None => status |= Status::NO_ERROR_MODEL,
+            }
         }
         let n = self.len();
         let mut estimate = Estimate::unknown(status);
@@ -253,48 +312,64 @@ impl<T: Real> Estimator<T> {
         if status.contains(Status::SENSOR_FAULT) {
             return estimate;
         }
+        let modelled = !status.contains(Status::NO_ERROR_MODEL);
         let milli = T::of(1e-3);
         // eq. 5, in mN and mN·mm
         let w = self.geometry.wrench(forces_mn.get(..n).unwrap_or(&[]));
-        estimate.wrench = Wrench {
-            fx_mn: w[0],
-            fy_mn: w[1],
-            tx_nmm: w[2] * milli,
-            ty_nmm: w[3] * milli,
-        };
+        estimate.wrench = Wrench::of([w[0], w[1], w[2] * milli, w[3] * milli]);
+        let errors = errors.as_slice();
+        if modelled {
+            let var_w = bound::wrench_variance(self.geometry.rows(), errors);
+            let micro = T::of(1e-6);
+            estimate.wrench_sd = Wrench::of([
+                var_w[0].root(),
+                var_w[1].root(),
+                (var_w[2] * micro).root(),
+                (var_w[3] * micro).root(),
+            ]);
+        }
         // eqs. 8–9, in N, N·mm, mm and rad
         let k_task = self.geometry.stiffness(stiffness.get(..n).unwrap_or(&[]));
-        let solved = Ldlt4::factor(&k_task)
-            .filter(|ldlt| !(ldlt.condition_bound(&k_task) > T::of(MAX_CONDITION)));
-        match solved {
-            Some(ldlt) => {
+        match Ldlt4::factor(&k_task) {
+            Some(ldlt) if !(ldlt.condition_bound(&k_task) > T::of(MAX_CONDITION)) => {
                 let u = ldlt.solve(&(w * milli));
-                estimate.deflection = Deflection {
-                    dx_mm: u[0],
-                    dy_mm: u[1],
-                    thx_rad: u[2],
-                    thy_rad: u[3],
-                };
-                estimate.tip_mm = tip_mm(&u, settings.lever_mm);
+                estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
+                let lever = settings.lever_mm;
+                let [tx, ty] = tip_vector_mm(&u, lever);
+                estimate.tip_mm = (tx * tx + ty * ty).root();
+                if modelled {
+                    let spread = bound::spread(self.geometry.rows(), &ldlt, &u, errors, lever);
+                    let d = spread.deflection;
+                    estimate.deflection_sd =
+                        Deflection::of([d[0].root(), d[1].root(), d[2].root(), d[3].root()]);
+                    let tip = bound::tip_spread([tx, ty], spread.tip);
+                    estimate.tip_bound_mm = tip.bound(T::of(TIP_BOUND_Z));
+                    estimate.alarm_bound_mm = tip.bound(settings.alarm_z);
+                }
             }
-            None => status |= Status::ILL_CONDITIONED,
+            _ => status |= Status::ILL_CONDITIONED,
         }
         let forces = forces_mn.get(..n).unwrap_or(&[]);
         let finite = forces.iter().chain(w.iter()).all(|x| x.is_finite());
-        let solved_finite = status.contains(Status::ILL_CONDITIONED) || estimate.tip_mm.is_finite();
+        let solved_finite = status.contains(Status::ILL_CONDITIONED)
+            || (estimate.tip_mm.is_finite()
+                && (!modelled
+                    || (estimate.tip_bound_mm.is_finite() && estimate.alarm_bound_mm.is_finite())));
         if !(finite && solved_finite) {
             status |= Status::NUMERIC_FAULT;
         }
         estimate.status = status;
-        estimate.alarm = !status.is_empty() || !(estimate.tip_mm <= settings.admissible_radius_mm);
+        estimate.alarm =
+            !status.is_empty() || !(estimate.alarm_bound_mm <= settings.admissible_radius_mm);
         estimate
     }
 }
 
-/// Eq. 4 and the force transmission: `a(V) · (P − ambient − P_int(V))`.
-fn raw_force_mn<T: Real>(a: &Actuator<T>, ambient: T, v: T, p: T) -> T {
+/// Eq. 4 and the force transmission: `P_ext = P − ambient − P_int(V)` and
+/// `a(V)`, whose product is the force before the contact rule.
+fn external_pressure<T: Real>(a: &Actuator<T>, ambient: T, v: T, p: T) -> (T, T) {
     let p_ext = p - ambient - a.p_int_gauge_kpa.eval(v);
-    a.transmission_mn_per_kpa.eval(v) * p_ext
+    (p_ext, a.transmission_mn_per_kpa.eval(v))
 }
 
 /// Where the needle tip is moved to at the target, a lever `L` beyond the
@@ -306,5 +381,5 @@ pub fn tip_vector_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> [T; 2] {
 /// Needle-tip deflection at the target: the length of [`tip_vector_mm`].
 pub fn tip_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> T {
     let [x, y] = tip_vector_mm(u, lever_mm);
-    (x * x + y * y).sqrt()
+    (x * x + y * y).root()
 }

@@ -10,7 +10,8 @@
 
 use estimator_core::{
     Actuator, AlarmLatch, Calibration, Curve, Estimate, Estimator, MAX_ACTUATORS, Reading, Real,
-    Settings, calibration::CALIBRATION_VERSION, plausibility::Plausibility,
+    Settings, calibration::CALIBRATION_VERSION, error_model::ErrorLevel,
+    plausibility::Plausibility,
 };
 use proptest::prelude::*;
 
@@ -89,18 +90,49 @@ fn actuator() -> impl Strategy<Value = Actuator<f64>> {
             curve(positive(), 1.0),
             curve(positive(), 1.0),
         ),
+        prop::option::of(error_level()),
     )
         .prop_map(
-            |((phi_deg, z_mm, ambient_kpa), (max, a, b), noise_floor_mn, (p, t, k))| Actuator {
-                phi_deg,
-                z_mm,
-                ambient_kpa,
-                max_volume_ul: max,
-                volume_range_ul: [max * a.min(b), max * a.max(b)],
-                noise_floor_mn,
-                p_int_gauge_kpa: p,
-                transmission_mn_per_kpa: t,
-                stiffness_n_per_mm: k,
+            |((phi_deg, z_mm, ambient_kpa), (max, a, b), noise_floor_mn, (p, t, k), errors)| {
+                Actuator {
+                    phi_deg,
+                    z_mm,
+                    ambient_kpa,
+                    max_volume_ul: max,
+                    volume_range_ul: [max * a.min(b), max * a.max(b)],
+                    noise_floor_mn,
+                    p_int_gauge_kpa: p,
+                    transmission_mn_per_kpa: t,
+                    stiffness_n_per_mm: k,
+                    // With an error model most of the time: the bound is then
+                    // computed; without, it is refused (`no_error_model`).
+                    error_model: errors
+                        .map(|level| ErrorLevel {
+                            volume_ul: max * 0.5 * (a + b),
+                            ..level
+                        })
+                        .into_iter()
+                        .collect(),
+                }
+            },
+        )
+}
+
+/// One level of an error model, its volume set by the actuator.
+fn error_level() -> impl Strategy<Value = ErrorLevel<f64>> {
+    (
+        (0.0f64..2.0, -2.0f64..2.0, 0.0f64..2.0),
+        (0.0f64..50.0, 0.0f64..20.0, 0.0f64..0.5),
+    )
+        .prop_map(
+            |((noise, offset, hysteresis), (force, a_sd, k_sd))| ErrorLevel {
+                volume_ul: 0.0,
+                pressure_noise_kpa: noise,
+                p_int_residual_kpa: offset,
+                hysteresis_kpa: hysteresis,
+                force_residual_mn: force,
+                transmission_sd_mn_per_kpa: a_sd,
+                stiffness_sd_n_per_mm: k_sd,
             },
         )
 }
@@ -130,12 +162,14 @@ fn settings() -> impl Strategy<Value = Settings<f64>> {
         0.0f64..1e3,
         1e-6f64..1e3,
         0.0f64..1.0,
+        0.0f64..10.0,
     )
-        .prop_map(|(threshold, lever, radius, margin_share)| Settings {
+        .prop_map(|(threshold, lever, radius, margin_share, z)| Settings {
             contact_threshold_mn: threshold,
             lever_mm: lever,
             admissible_radius_mm: radius,
             clear_margin_mm: radius * margin_share * 0.999,
+            alarm_z: z,
         })
 }
 
@@ -204,6 +238,14 @@ fn check<T: Real>(e: &Estimate<T>, n: usize, radius: T) -> Result<(), TestCaseEr
     prop_assert!(
         u32::from(e.contact) >> n == 0,
         "contact beyond the actuators: {e:?}"
+    );
+    prop_assert!(
+        !(e.tip_bound_mm < e.tip_mm) && !(e.alarm_bound_mm < e.tip_mm),
+        "a bound below the estimate: {e:?}"
+    );
+    prop_assert!(
+        e.tip_bound_mm.is_finite() || !e.status.is_empty(),
+        "an unflagged unknown bound: {e:?}"
     );
     Ok(())
 }
