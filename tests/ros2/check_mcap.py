@@ -29,6 +29,7 @@ PER_FRAME = [
     "/otosense/deflection",
     "/otosense/tip",
     "/otosense/tip_distance",
+    "/otosense/tip_bound",
     "/otosense/alarm",
 ]
 DEFAULT_LEVER_MM = 12.5
@@ -196,6 +197,8 @@ def main(mcap_path, csv_path):
         check.that(abs(tip.z * 1000 - lever_mm) < 1e-9, f"{at}: tip at the lever, {tip.z}")
         distance = by_topic["/otosense/tip_distance"][k][1].data
         check.near(distance * 1000, row["tip_mm"], LENGTH_MM, f"{at}: tip distance")
+        bound = by_topic["/otosense/tip_bound"][k][1].data
+        check.near(bound * 1000, row["tip_bound_mm"], LENGTH_MM, f"{at}: tip bound")
         alarm = by_topic["/otosense/alarm"][k][1].data
         check.that(alarm == (row["alarm"] == "1"), f"{at}: alarm {alarm}")
 

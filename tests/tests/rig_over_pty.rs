@@ -492,7 +492,7 @@ fn the_recording_is_a_ros2_bag_that_agrees_with_the_log() {
         "{diagnostics}"
     );
     let last = &diagnostics["last"];
-    assert_eq!(last["calibration_id"], "f015e2b9");
+    assert_eq!(last["calibration_id"], "0c1ffa1e");
     assert_eq!(last["calibration_source"], "compiled_in");
     assert_eq!(last["reset_cause"], "watchdog", "the restart's cause");
     assert_eq!(last["lever_mm"], "12.5");

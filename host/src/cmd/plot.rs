@@ -29,6 +29,8 @@ const TITLE_HEIGHT: u32 = 70;
 const ESTIMATE_COLOR: RGBColor = RGBColor(31, 119, 180);
 const REFERENCE_COLOR: RGBColor = RGBColor(255, 150, 50);
 const ALARM_COLOR: RGBColor = RGBColor(214, 39, 40);
+/// The tip's bound: the estimate's blue, light.
+const BAND_COLOR: RGBColor = RGBColor(120, 170, 230);
 
 /// Larger magnitudes are off every scale: such a value is drawn as a gap
 /// (and such a time refused), so that every axis stays finite.
@@ -45,6 +47,8 @@ struct Panel {
     reference: Option<Series>,
     /// The admissible radius, on the tip's panel.
     limit: Option<f64>,
+    /// The tip's one-sided 95 % bound, shaded between it and the estimate.
+    band: Option<Series>,
 }
 
 /// Plots `estimates` (and `reference`) into the PNG `output`; `size` is
@@ -161,13 +165,20 @@ fn panels(est: &Table, refr: Option<&Table>, settings: &Settings<f32>) -> Result
         if refr.is_some() && reference.is_none() {
             continue;
         }
-        let limit = (column == "tip_mm").then_some(f64::from(settings.admissible_radius_mm));
+        let tip = column == "tip_mm";
+        let limit = tip.then_some(f64::from(settings.admissible_radius_mm));
+        let band = if tip {
+            series(est, "tip_bound_mm")?
+        } else {
+            None
+        };
         panels.push(Panel {
             label,
             unit,
             estimate,
             reference,
             limit,
+            band,
         });
     }
     if panels.is_empty() {
@@ -245,7 +256,8 @@ fn draw(
     root.fill(&WHITE)?;
     let title_height = TITLE_HEIGHT.min(size.1 / 4);
     let (head, body) = root.split_vertically(title_height);
-    legend(&head, title, with_reference, !alarms.is_empty())?;
+    let band = panels.iter().any(|p| p.band.is_some());
+    legend(&head, title, with_reference, band, !alarms.is_empty())?;
 
     let (rows, columns) = layout(panels);
     let cells = body.split_evenly((rows, columns));
@@ -269,6 +281,7 @@ fn legend(
     area: &DrawingArea<BitMapBackend, Shift>,
     title: &str,
     reference: bool,
+    band: bool,
     alarms: bool,
 ) -> DrawResult {
     let (w, h) = area.dim_in_pixel();
@@ -284,13 +297,20 @@ fn legend(
         ));
     }
     let y = h / 2;
+    let mut boxes = Vec::new();
+    if band {
+        boxes.push(("tip bound, 95 %", BAND_COLOR.mix(0.6), 250));
+    }
     if alarms {
-        x -= 190;
+        boxes.push(("alarm", ALARM_COLOR.mix(0.18), 190));
+    }
+    for (name, color, width) in boxes.into_iter().rev() {
+        x -= width;
         area.draw(&Rectangle::new(
             [(x, y - 10), (x + 40, y + 10)],
-            ALARM_COLOR.mix(0.18).filled(),
+            color.filled(),
         ))?;
-        area.draw(&Text::new("alarm", (x + 50, y - 10), text(20.0)))?;
+        area.draw(&Text::new(name, (x + 50, y - 10), text(20.0)))?;
     }
     for (name, style) in items.into_iter().rev() {
         x -= 200;
@@ -308,7 +328,8 @@ fn draw_panel(
     let all = panel
         .estimate
         .iter()
-        .chain(panel.reference.iter().flatten());
+        .chain(panel.reference.iter().flatten())
+        .chain(panel.band.iter().flatten());
     let (mut t0, mut t1, mut lo, mut hi) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -359,6 +380,14 @@ fn draw_panel(
             ALARM_COLOR.mix(0.15).filled(),
         )
     }))?;
+    if let Some(band) = &panel.band {
+        for run in band_segments(&panel.estimate, band) {
+            chart.draw_series([Polygon::new(run, BAND_COLOR.mix(0.6).filled())])?;
+        }
+        for run in segments(band) {
+            chart.draw_series(LineSeries::new(run, BAND_COLOR.stroke_width(1)))?;
+        }
+    }
     // The reference wide and dark beneath, the estimate thin on top: where
     // they agree the estimate runs inside the reference's stroke.
     if let Some(reference) = &panel.reference {
@@ -377,7 +406,7 @@ fn draw_panel(
             6,
             style,
         ))?;
-        let label = format!("admissible {limit} mm");
+        let label = format!("admissible {} mm", format_tick(limit));
         let font = (FAMILY, 15).into_font().color(&ALARM_COLOR);
         let at = (t0 + (t1 - t0) * 0.01, limit + 0.1 * (hi - lo));
         chart.draw_series([Text::new(label, at, font)])?;
@@ -421,6 +450,26 @@ fn strokes(
 }
 
 /// The runs of a series between empty cells, each a line of its own.
+/// The band between `estimate` and `bound` as polygons, one per run where
+/// both are known: along the estimate, then back along the bound.
+fn band_segments(estimate: &Series, bound: &Series) -> Vec<Vec<(f64, f64)>> {
+    let pairs: Vec<_> = estimate
+        .iter()
+        .zip(bound)
+        .map(|(&(t, e), &(_, b))| (t, e.zip(b)))
+        .collect();
+    pairs
+        .split(|(_, v)| !v.is_some_and(|(e, b)| e.is_finite() && b.is_finite()))
+        .filter(|run| run.len() > 1)
+        .map(|run| {
+            let known = || run.iter().filter_map(|&(t, v)| Some((t, v?)));
+            let lower = known().map(|(t, (e, _))| (t, e));
+            let upper: Vec<_> = known().map(|(t, (_, b))| (t, b)).collect();
+            lower.chain(upper.into_iter().rev()).collect()
+        })
+        .collect()
+}
+
 fn segments(series: &Series) -> Vec<Vec<(f64, f64)>> {
     series
         .split(|(_, y)| !y.is_some_and(f64::is_finite))

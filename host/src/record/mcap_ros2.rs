@@ -37,6 +37,7 @@ enum Topic {
     Deflection,
     Tip,
     TipDistance,
+    TipBound,
     Alarm,
     Diagnostics,
     Log,
@@ -54,6 +55,7 @@ impl Topic {
             Self::Deflection => "/otosense/deflection".into(),
             Self::Tip => "/otosense/tip".into(),
             Self::TipDistance => "/otosense/tip_distance".into(),
+            Self::TipBound => "/otosense/tip_bound".into(),
             Self::Alarm => "/otosense/alarm".into(),
             Self::Diagnostics => "/otosense/diagnostics".into(),
             Self::Log => "/otosense/log".into(),
@@ -184,6 +186,10 @@ impl Ros2Topics {
             data: milli(f.tip_mm),
         };
         self.put(writer, Topic::TipDistance, &distance, stamp)?;
+        let bound = Float64 {
+            data: milli(f.tip_bound_mm),
+        };
+        self.put(writer, Topic::TipBound, &bound, stamp)?;
         self.put(writer, Topic::Alarm, &Bool { data: f.alarm }, stamp)?;
 
         for (i, &v) in f.volumes_ul.iter().enumerate() {

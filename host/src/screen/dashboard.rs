@@ -70,7 +70,7 @@ pub fn render(frame: &mut Frame, state: &MonitorState, view: &View) {
     let n = current.map_or(0, |f| f.forces_mn.len()) as u16;
     let [actuators, task, device] = Layout::vertical([
         Constraint::Length(n.max(1) + 3),
-        Constraint::Length(7),
+        Constraint::Length(8),
         Constraint::Fill(1),
     ])
     .areas(left);
@@ -112,6 +112,13 @@ fn alarm_banner(state: &MonitorState, current: Option<&EstimateFrame>) -> Paragr
         Some(f) if f.alarm => {
             let why = if f.tip_mm > radius {
                 format!("tip {} mm beyond {radius} mm", num(f.tip_mm, 2))
+            } else if f.status == 0 && !(f.tip_bound_mm <= radius) {
+                // The alarm judges the bound: the tip could be beyond.
+                format!(
+                    "tip {} mm, could be {} mm: beyond {radius} mm",
+                    num(f.tip_mm, 2),
+                    num(f.tip_bound_mm, 2)
+                )
             } else if f.status != 0 {
                 "estimate not trusted".to_string()
             } else {
@@ -120,7 +127,11 @@ fn alarm_banner(state: &MonitorState, current: Option<&EstimateFrame>) -> Paragr
             ("ALARM", (Color::White, Color::Red), [why, faults])
         }
         Some(f) => {
-            let tip = format!("tip {} mm within {radius} mm", num(f.tip_mm, 2));
+            let tip = format!(
+                "tip {} mm, at most {} mm: within {radius} mm",
+                num(f.tip_mm, 2),
+                num(f.tip_bound_mm, 2)
+            );
             ("OK", (Color::Black, Color::Green), [tip, faults])
         }
         None => {
@@ -263,12 +274,14 @@ fn deflection_panel(current: Option<&EstimateFrame>) -> Paragraph<'static> {
         num(d.as_ref().map_or(f32::NAN, pick), d_)
     };
     let tip = current.map_or(f32::NAN, |f| f.tip_mm);
+    let bound = current.map_or(f32::NAN, |f| f.tip_bound_mm);
     let text = quantity_lines(&[
         ("dx", get(|d| d.dx_mm, 3), "mm"),
         ("dy", get(|d| d.dy_mm, 3), "mm"),
         ("θx", get(|d| d.thx_rad.to_degrees(), 2), "°"),
         ("θy", get(|d| d.thy_rad.to_degrees(), 2), "°"),
         ("tip", num(tip, 3), "mm"),
+        ("≤ 95 %", num(bound, 3), "mm"),
     ]);
     Paragraph::new(text).block(Block::bordered().title(" deflection "))
 }
@@ -299,6 +312,11 @@ fn tip_canvas(
         .collect();
     let now = current.and_then(|_| trail.last().copied());
     let outside = current.is_some_and(|f| f.tip_mm > radius_mm);
+    // The bound's reach beyond the estimate, drawn around the dot: where
+    // the true tip may be (one-sided 95 %).
+    let spread = current
+        .map(|f| f64::from(f.tip_bound_mm - f.tip_mm))
+        .filter(|s| s.is_finite() && *s > 0.0);
     let canvas = Canvas::default()
         .block(Block::bordered().title(" tip (mm) "))
         .marker(Marker::Braille)
@@ -312,6 +330,9 @@ fn tip_canvas(
             ctx.layer();
             ctx.draw(&Points::new(&trail, Color::Cyan));
             ctx.layer();
+            if let (Some((x, y)), Some(spread)) = (now, spread) {
+                ctx.draw(&Circle::new(x, y, spread, Color::Magenta));
+            }
             if let Some((x, y)) = now {
                 let color = if outside { Color::Red } else { Color::White };
                 ctx.print(x, y, Line::from("●").fg(color));

@@ -104,6 +104,7 @@ fn alarm_is_red_and_big() {
         |f| {
             f.alarm = true;
             f.tip_mm = 1.62;
+            f.tip_bound_mm = 1.75;
             f.deflection.dx_mm = 1.2;
             f.deflection.dy_mm = 0.9;
             f.deflection.thx_rad = 0.0;
@@ -128,13 +129,30 @@ fn safe_is_green_with_every_reading() {
     let session = session(|_| {}, now);
     let buffer = draw(&session, now);
     check("dashboard_ok", &buffer);
-    let (x, y) = find(&buffer, "tip 1.18 mm within 1.45 mm");
+    let (x, y) = find(&buffer, "tip 1.18 mm, at most 1.23 mm: within 1.45 mm");
     assert_eq!(buffer[(x, y)].bg, Color::Green);
+    find(&buffer, "≤ 95 %     1.230 mm");
     find(
         &buffer,
         "firmware 0.1.0-test · calibration 0000004d · 6 actuators",
     );
     find(&buffer, "60 fps · frames 60 · lost 0");
+}
+
+#[test]
+fn a_tip_inside_whose_bound_is_beyond_is_an_alarm_that_says_so() {
+    let now = Instant::now();
+    let session = session(
+        |f| {
+            f.alarm = true;
+            f.tip_mm = 1.30;
+            f.tip_bound_mm = 1.52;
+        },
+        now,
+    );
+    let buffer = draw(&session, now);
+    let (x, y) = find(&buffer, "tip 1.30 mm, could be 1.52 mm: beyond 1.45 mm");
+    assert_eq!(buffer[(x, y)].bg, Color::Red);
 }
 
 #[test]
