@@ -464,11 +464,18 @@ fn the_recording_is_a_ros2_bag_that_agrees_with_the_log() {
     assert_eq!(summary["frames"], log.len());
     assert_eq!(summary["boots"], 2, "the restart is in the recording");
     let topics = summary["topics"].as_object().expect("topics");
-    let mut expected: BTreeSet<String> = ["wrench", "deflection", "tip", "tip_distance", "alarm"]
-        .iter()
-        .chain(&["diagnostics"])
-        .map(|t| format!("/otosense/{t}"))
-        .collect();
+    let mut expected: BTreeSet<String> = [
+        "wrench",
+        "deflection",
+        "tip",
+        "tip_distance",
+        "tip_bound",
+        "alarm",
+    ]
+    .iter()
+    .chain(&["diagnostics"])
+    .map(|t| format!("/otosense/{t}"))
+    .collect();
     for quantity in ["volume", "pressure", "contact", "force"] {
         expected.extend((1..=6).map(|i| format!("/otosense/{quantity}/actuator{i}")));
     }

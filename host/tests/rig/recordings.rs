@@ -338,7 +338,8 @@ fn ros2_mcap_has_standard_types_si_units_and_device_time_on_the_host_clock() {
     );
     assert_eq!(ty("/otosense/contact/actuator3"), "std_msgs/msg/Bool");
     assert_eq!(ty("/otosense/force/actuator2"), "std_msgs/msg/Float64");
-    assert_eq!(types.len(), 7 + 4 * 6);
+    assert_eq!(types.len(), 8 + 4 * 6);
+    assert_eq!(ty("/otosense/tip_bound"), "std_msgs/msg/Float64");
 
     let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
     for message in mcap::MessageStream::new(&bytes).expect("stream") {
