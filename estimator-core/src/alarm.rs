@@ -17,7 +17,8 @@ use crate::{Real, Settings};
 /// sensors' 5 ms conversion).
 pub const CLEAR_CYCLES: u16 = 20;
 
-/// The alarm's state across cycles. It starts raised: nothing is known yet.
+/// The alarm's state across cycles. On the device it starts raised
+/// ([`Default`]): nothing is known yet.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct AlarmLatch {
     raised: bool,
@@ -34,6 +35,16 @@ impl Default for AlarmLatch {
 }
 
 impl AlarmLatch {
+    /// A latch with nothing against the tip yet: a verdict raises it at
+    /// once, as ever; it only does not hold the boot's alarm, which an
+    /// offline trial, known from its first row, does not have.
+    pub const fn lowered() -> Self {
+        Self {
+            raised: false,
+            safe_cycles: 0,
+        }
+    }
+
     /// Takes one cycle's verdict — `unsafe_or_untrusted`: the estimate's
     /// own alarm or any device fault — and its tip deflection; returns
     /// whether the alarm is raised.

@@ -44,3 +44,13 @@ fn inside_the_radius_but_not_by_the_margin_does_not_clear() {
     assert!(run(&mut latch, CLEAR_CYCLES - 1, false, 0.5));
     assert!(!run(&mut latch, 1, false, 0.5));
 }
+
+#[test]
+fn a_lowered_latch_still_rises_at_once_and_holds() {
+    let mut latch = AlarmLatch::lowered();
+    assert!(!latch.is_raised());
+    assert!(!run(&mut latch, 5, false, 0.5));
+    assert!(run(&mut latch, 1, true, 0.5));
+    assert!(run(&mut latch, CLEAR_CYCLES - 1, false, 0.5));
+    assert!(!run(&mut latch, 1, false, 0.5));
+}

@@ -484,8 +484,11 @@ fn evaluate_judges_the_bound_and_both_alarms() {
     // The bound's alarm misses nothing; the point estimate's does.
     assert_eq!(alarm["missed"], 0);
     assert!(point["missed"].as_u64().unwrap() > 0);
-    // The latch starts raised: 19 rows at least, for both.
-    assert!(point["false_alarms"].as_u64().unwrap() >= 19);
+    // A trial's latch starts lowered: no false alarm is the boot's; the
+    // bound's alarm costs few on the sample.
+    let inside = alarm["inside_rows"].as_u64().unwrap() as f64;
+    assert!(alarm["false_alarms"].as_u64().unwrap() as f64 <= 0.02 * inside);
+    assert!(alarm["false_alarms"].as_u64() >= point["false_alarms"].as_u64());
     let table = String::from_utf8_lossy(&run(false).stdout).to_string();
     for line in [
         "tip bound  coverage",

@@ -342,11 +342,12 @@ impl<'a> Trial<'a> {
         }
         let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<Work>(slots);
         let (done_tx, done_rx) = std::sync::mpsc::channel();
+        let from_boot = self.header.find("seq").is_some();
         let (header, cols, path) = (&self.header, &self.cols, self.path);
         let input = &mut self.input;
         let totals = std::thread::scope(|scope| {
             let writer = scope.spawn(|| {
-                let mut out = Output::new(tmp.as_file(), output, *settings);
+                let mut out = Output::new(tmp.as_file(), output, *settings, from_boot);
                 out.write(header_line.as_bytes())?;
                 out.write_in_order(done_rx, credit_tx, &progress)
             });
@@ -477,11 +478,23 @@ struct Output<'a> {
 }
 
 impl<'a> Output<'a> {
-    fn new(file: &'a std::fs::File, path: &'a Path, settings: Settings<f32>) -> Self {
+    /// `from_boot`: the input is a device's recording (it has `seq`), whose
+    /// latch starts as the device's, raised at boot; a trial's starts
+    /// lowered, judged from its first row on.
+    fn new(
+        file: &'a std::fs::File,
+        path: &'a Path,
+        settings: Settings<f32>,
+        from_boot: bool,
+    ) -> Self {
         Self {
             out: std::io::BufWriter::with_capacity(1 << 20, file),
             path,
-            latch: AlarmLatch::default(),
+            latch: if from_boot {
+                AlarmLatch::default()
+            } else {
+                AlarmLatch::lowered()
+            },
             settings,
             totals: Summary::default(),
         }

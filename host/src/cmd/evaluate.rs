@@ -285,7 +285,8 @@ fn alarms(
         .map(|a| a.is_none_or(|a| a > 0.5))
         .collect();
     let status = pair.est.header.require("status")?;
-    let mut latch = AlarmLatch::default();
+    // As `estimate` latched a trial's rows: from the first row on.
+    let mut latch = AlarmLatch::lowered();
     let mut point = Vec::with_capacity(pair.rows);
     for (row, t) in tip.iter().enumerate() {
         let line = pair.est.line(row);
