@@ -63,6 +63,20 @@ impl Error {
         }
     }
 
+    /// Where bad input is and what is wrong with it: `(line, column,
+    /// message)`; `None` for another kind of failure.
+    pub fn input_place(&self) -> Option<(Option<u64>, Option<u64>, &str)> {
+        match self {
+            Self::Input {
+                line,
+                column,
+                message,
+                ..
+            } => Some((*line, *column, message)),
+            _ => None,
+        }
+    }
+
     /// The process exit code: 3 bad input, 4 I/O, 5 device (2 is clap's usage error).
     pub fn exit_code(&self) -> u8 {
         match self {

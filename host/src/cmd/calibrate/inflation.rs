@@ -158,15 +158,8 @@ mod tests {
 
     /// `(line, column, message)` of a bad-input error.
     fn place(e: Error) -> (Option<u64>, Option<u64>, String) {
-        match e {
-            Error::Input {
-                line,
-                column,
-                message,
-                ..
-            } => (line, column, message),
-            other => panic!("not bad input: {other}"),
-        }
+        let (line, column, message) = e.input_place().expect("bad input");
+        (line, column, message.to_string())
     }
 
     #[test]
