@@ -15,7 +15,7 @@ use std::{
 };
 
 use estimator_core::{Calibration, Settings};
-use virtual_rig::{Rig, Script};
+use virtual_rig::{Fault, Rig, Script};
 
 use crate::{
     calibration_file,
@@ -30,35 +30,10 @@ pub struct FaultPlan {
     pub at_s: f64,
     /// When to remove (s), if ever.
     pub until_s: Option<f64>,
-    /// What.
+    /// What (docs/faults.md).
     pub fault: Fault,
-}
-
-/// An injectable fault.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fault {
-    /// Sensor N (1-based) unplugged.
-    SensorMissing(usize),
-    /// Sensor N stuck busy.
-    SensorBusy(usize),
-    /// Sensor N reports a memory error.
-    SensorError(usize),
-    /// The pump controller stops answering.
-    PumpSilent,
-    /// The pump controller refuses every request.
-    PumpRefuse,
-    /// Sensor N answers OK, always with the same count.
-    SensorStuck(usize),
-    /// The mux switches to the next channel, not the one asked for.
-    MuxWrong,
-    /// A device holds SDA low: every transaction fails.
-    BusStuck,
-    /// The pump controller restarts: positions read 0, its settings lost.
-    PumpReset,
-    /// Actuator N loses fluid at 100 µL/s, its pump standing still.
-    ActuatorLeak(usize),
-    /// The device restarts, as a watchdog reset would (no end).
-    DeviceReset,
+    /// Which sensor or actuator, 0-based, where the kind is numbered.
+    pub index: usize,
 }
 
 impl std::str::FromStr for FaultPlan {
@@ -67,8 +42,10 @@ impl std::str::FromStr for FaultPlan {
     /// `AT:WHAT[:UNTIL]`, e.g. `10:sensor3-missing:12` or `5:pump-silent`.
     fn from_str(s: &str) -> std::result::Result<Self, String> {
         let usage = || {
+            let kinds: Vec<&str> = Fault::ALL.iter().map(|f| f.name()).collect();
             format!(
-                "'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of sensorN-missing, sensorN-busy, sensorN-error, sensorN-stuck, mux-wrong, bus-stuck, pump-silent, pump-refuse, pump-reset, actuatorN-leak, device-reset (no UNTIL_S)"
+                "'{s}': expected AT_S:WHAT[:UNTIL_S], WHAT one of {} (device-reset: no UNTIL_S)",
+                kinds.join(", ")
             )
         };
         let mut parts = s.split(':');
@@ -77,7 +54,7 @@ impl std::str::FromStr for FaultPlan {
             .and_then(|x| x.parse::<f64>().ok())
             .filter(|x| x.is_finite())
             .ok_or_else(usage)?;
-        let what = parts.next().ok_or_else(usage)?;
+        let (fault, index) = parts.next().and_then(Fault::parse).ok_or_else(usage)?;
         let until_s = match parts.next() {
             Some(u) => Some(
                 u.parse::<f64>()
@@ -87,72 +64,15 @@ impl std::str::FromStr for FaultPlan {
             ),
             None => None,
         };
-        let numbered = |rest: &str| -> std::result::Result<(usize, String), String> {
-            let (n, kind) = rest.split_once('-').ok_or_else(usage)?;
-            let n: usize = n
-                .parse()
-                .ok()
-                .filter(|n| (1..=8).contains(n))
-                .ok_or_else(usage)?;
-            Ok((n, kind.to_string()))
-        };
-        let fault = match what {
-            "device-reset" if until_s.is_none() => Fault::DeviceReset,
-            "pump-silent" => Fault::PumpSilent,
-            "pump-refuse" => Fault::PumpRefuse,
-            "pump-reset" => Fault::PumpReset,
-            "mux-wrong" => Fault::MuxWrong,
-            "bus-stuck" => Fault::BusStuck,
-            w => match (
-                w.strip_prefix("sensor").map(numbered),
-                w.strip_prefix("actuator").map(numbered),
-            ) {
-                (Some(Ok((n, kind))), _) => match kind.as_str() {
-                    "missing" => Fault::SensorMissing(n),
-                    "busy" => Fault::SensorBusy(n),
-                    "error" => Fault::SensorError(n),
-                    "stuck" => Fault::SensorStuck(n),
-                    _ => return Err(usage()),
-                },
-                (_, Some(Ok((n, kind)))) if kind == "leak" => Fault::ActuatorLeak(n),
-                _ => return Err(usage()),
-            },
-        };
+        if parts.next().is_some() || (fault == Fault::DeviceReset && until_s.is_some()) {
+            return Err(usage());
+        }
         Ok(Self {
             at_s,
             until_s,
             fault,
+            index,
         })
-    }
-}
-
-/// Starts (`on`) or ends a fault on the running rig.
-fn apply<const N: usize>(rig: &mut Rig<N>, fault: Fault, on: bool) {
-    let injector = rig.injector();
-    match fault {
-        Fault::SensorMissing(n) => {
-            injector.sensor(n - 1, |f| f.absent = on);
-        }
-        Fault::SensorBusy(n) => {
-            injector.sensor(n - 1, |f| f.stuck_busy = on);
-        }
-        Fault::SensorError(n) => {
-            injector.sensor(n - 1, |f| f.error_bits = if on { 0x04 } else { 0 });
-        }
-        Fault::PumpSilent => injector.pumps(|f| f.silent = on),
-        Fault::SensorStuck(n) => {
-            injector.sensor(n - 1, |f| f.stuck = on);
-        }
-        Fault::MuxWrong => injector.bus(|f| f.mux_wrong = on),
-        Fault::BusStuck => injector.bus(|f| f.stuck = on),
-        Fault::PumpRefuse => injector.pumps(|f| f.refuse = on),
-        Fault::PumpReset => injector.pumps(|f| f.reset = on),
-        Fault::ActuatorLeak(n) => rig.leak(n - 1, on),
-        Fault::DeviceReset => {
-            if on {
-                rig.reset_device();
-            }
-        }
     }
 }
 
@@ -287,11 +207,11 @@ fn run_rig<const N: usize>(
         }
         for (plan, state) in options.faults.iter().zip(applied.iter_mut()) {
             if !state.0 && t_s >= plan.at_s {
-                apply(&mut rig, plan.fault, true);
+                plan.fault.apply(&mut rig, plan.index, true);
                 state.0 = true;
             }
             if !state.1 && plan.until_s.is_some_and(|u| t_s >= u) {
-                apply(&mut rig, plan.fault, false);
+                plan.fault.apply(&mut rig, plan.index, false);
                 state.1 = true;
             }
         }

@@ -21,7 +21,7 @@ use otosense::{
 };
 use protocol::{DeviceMessage, EstimateFrame, HostMessage, MAX_HOST_FRAME_LEN, encode};
 use system_tests::sample;
-use virtual_rig::{MemoryPort, Rig, Script};
+use virtual_rig::{Fault, MemoryPort, Rig, Script};
 
 /// One pass of the device loop per this much simulated time.
 const STEP_US: u64 = 250;
@@ -36,97 +36,6 @@ fn max_growth_kb(flushes: u64) -> u64 {
 }
 /// The logs are flushed this often, as the monitor does.
 const FLUSH_US: u64 = 1_000_000;
-
-/// A fault of docs/faults.md: how to make it, the status bit it must bring
-/// within its limit, and how long it lasts at least.
-struct Kind {
-    what: &'static str,
-    status: &'static str,
-    limit_us: u64,
-    inject: fn(&mut Rig<6>, usize, bool),
-}
-
-const KINDS: [Kind; 11] = [
-    Kind {
-        what: "sensorN-missing",
-        status: "sensor_missing",
-        limit_us: 12_000,
-        inject: |r, i, on| {
-            r.injector().sensor(i, |f| f.absent = on);
-        },
-    },
-    Kind {
-        what: "sensorN-error",
-        status: "sensor_error",
-        limit_us: 12_000,
-        inject: |r, i, on| {
-            r.injector()
-                .sensor(i, |f| f.error_bits = if on { 0x04 } else { 0 });
-        },
-    },
-    Kind {
-        what: "sensorN-busy",
-        status: "sensor_timeout",
-        limit_us: 30_000,
-        inject: |r, i, on| {
-            r.injector().sensor(i, |f| f.stuck_busy = on);
-        },
-    },
-    Kind {
-        what: "sensorN-stuck",
-        status: "sensor_stuck",
-        limit_us: 100_000,
-        inject: |r, i, on| {
-            r.injector().sensor(i, |f| f.stuck = on);
-        },
-    },
-    Kind {
-        what: "mux-wrong",
-        status: "mux_mismatch",
-        limit_us: 12_000,
-        inject: |r, _, on| r.injector().bus(|f| f.mux_wrong = on),
-    },
-    Kind {
-        what: "bus-stuck",
-        status: "bus_stuck",
-        limit_us: 12_000,
-        inject: |r, _, on| r.injector().bus(|f| f.stuck = on),
-    },
-    Kind {
-        what: "pump-silent",
-        status: "pump_stale",
-        limit_us: 60_000,
-        inject: |r, _, on| r.injector().pumps(|f| f.silent = on),
-    },
-    Kind {
-        what: "pump-refuse",
-        status: "pump_error",
-        limit_us: 60_000,
-        inject: |r, _, on| r.injector().pumps(|f| f.refuse = on),
-    },
-    Kind {
-        what: "pump-reset",
-        status: "pump_reset",
-        limit_us: 100_000,
-        inject: |r, _, on| r.injector().pumps(|f| f.reset = on),
-    },
-    Kind {
-        what: "actuatorN-leak",
-        status: "pressure_implausible",
-        limit_us: 3_000_000,
-        inject: |r, i, on| r.leak(i, on),
-    },
-    Kind {
-        what: "device-reset",
-        status: "",
-        limit_us: 100_000,
-        inject: |r, _, on| {
-            if on {
-                r.reset_device();
-            }
-        },
-    },
-];
 
 /// A small, seeded generator: the schedule is the same on every run.
 struct XorShift(u64);
@@ -147,7 +56,7 @@ impl XorShift {
 
 /// A fault injected and not yet over.
 struct Injected {
-    kind: &'static Kind,
+    kind: Fault,
     index: usize,
     at_us: u64,
     until_us: u64,
@@ -291,10 +200,12 @@ fn soak(simulated_s: u64, seed: u64) -> Result<(), String> {
                         csv.write(frame).map_err(|e| e.to_string())?;
                         if let Some(f) = fault.as_mut() {
                             let names = protocol::status::status_names(frame.status);
-                            let named = names.map(|n| n.to_string()).any(|n| n == f.kind.status);
+                            let named = names
+                                .map(|n| n.to_string())
+                                .any(|n| Some(n.as_str()) == f.kind.status());
                             if named
                                 && frame.t_us >= f.at_us
-                                && frame.t_us <= f.at_us + f.kind.limit_us
+                                && frame.t_us <= f.at_us + f.kind.latency_us()
                             {
                                 f.reported = true;
                             }
@@ -302,7 +213,7 @@ fn soak(simulated_s: u64, seed: u64) -> Result<(), String> {
                     }
                     DeviceMessage::Hello(_) => {
                         if let Some(f) = fault.as_mut()
-                            && f.kind.what == "device-reset"
+                            && f.kind == Fault::DeviceReset
                         {
                             f.reported = true;
                         }
@@ -443,14 +354,14 @@ fn schedule(
         *next_fault_us = now_us + rng.range(1_000_000, 6_000_000);
     }
     if fault.is_none() && now_us >= *next_fault_us {
-        let kind = &KINDS[rng.range(0, KINDS.len() as u64) as usize];
+        let kind = Fault::ALL[rng.range(0, Fault::ALL.len() as u64) as usize];
         let index = rng.range(0, 6) as usize;
-        if kind.what == "device-reset" {
+        if kind == Fault::DeviceReset {
             *dropped_before_restarts += u64::from(rig.device().frames_dropped());
         }
-        (kind.inject)(rig, index, true);
+        kind.apply(rig, index, true);
         counts.injected += 1;
-        let lasts_us = kind.limit_us + rng.range(200_000, 1_500_000);
+        let lasts_us = kind.latency_us() + rng.range(200_000, 1_500_000);
         *fault = Some(Injected {
             kind,
             index,
@@ -465,15 +376,15 @@ fn schedule(
 /// Ends `f` (the operator re-references the pumps after a pump reset) and
 /// notes whether it was reported.
 fn end_fault(rig: &mut Rig<6>, host: &MemoryPort, f: Injected, counts: &mut Counts) {
-    (f.kind.inject)(rig, f.index, false);
-    if f.kind.what == "pump-reset" {
+    f.kind.apply(rig, f.index, false);
+    if f.kind == Fault::PumpReset {
         rig.injector().pumps(|p| p.rereference = true);
         send(host, &HostMessage::RereferencePumps);
     }
     if !f.reported {
         counts.unreported.push(format!(
             "{} ({}) at {} µs",
-            f.kind.what,
+            f.kind.name(),
             f.index + 1,
             f.at_us
         ));
