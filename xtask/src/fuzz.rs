@@ -1,6 +1,7 @@
 //! `cargo xtask fuzz --seconds N`: every cargo-fuzz target in `fuzz/`
 //! (`cargo fuzz list`) for N seconds each, on the stable toolchain
-//! (`--sanitizer none`: libFuzzer's coverage guidance, no sanitizer), from
+//! (`--sanitizer none`: libFuzzer's coverage guidance, no sanitizer; with
+//! debug assertions, so that an arithmetic overflow is a crash too), from
 //! its seed corpus in `fuzz/corpus/TARGET`. New inputs go to a scratch
 //! corpus under the target directory, so the seeds stay as committed.
 //! Fails on any crash; libFuzzer leaves the input in `fuzz/artifacts/`.
@@ -32,7 +33,7 @@ pub fn run(ws: &Workspace, seconds: u64, only: Option<&str>) -> Result<bool> {
         }
         targets.retain(|t| t == only);
     }
-    ws.cargo(&["fuzz", "build", "--sanitizer", "none"])?;
+    ws.cargo(&["fuzz", "build", "--sanitizer", "none", "--debug-assertions"])?;
     let logs = ws.target_dir.join("fuzz-logs");
     fs::create_dir_all(&logs).context("cannot make the fuzz log directory")?;
     let mut outcomes = Vec::new();
@@ -108,7 +109,14 @@ fn run_one(ws: &Workspace, target: &str, seconds: u64, logs: &Path) -> Result<Ou
     let log = fs::File::create(&log_path).context("cannot create the fuzz log")?;
     let started = Instant::now();
     let status = Command::new(ws.cargo_program())
-        .args(["fuzz", "run", "--sanitizer", "none", target])
+        .args([
+            "fuzz",
+            "run",
+            "--sanitizer",
+            "none",
+            "--debug-assertions",
+            target,
+        ])
         .arg(&scratch)
         .arg(&seeds)
         .arg("--")
