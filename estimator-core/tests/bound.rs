@@ -4,8 +4,8 @@
 
 mod common;
 
-use common::{error_model, paper_calibration};
-use estimator_core::{AlarmLatch, Estimator, Reading, Settings, Status, bound};
+use common::{error_model, paper_calibration, reading_for};
+use estimator_core::{AlarmLatch, Estimator, Settings, Status, bound};
 
 /// A deterministic standard normal (Box–Muller on a 64-bit LCG).
 struct Normal(u64);
@@ -37,18 +37,6 @@ fn noise_only(sigma_kpa: f64) -> Estimator<f64> {
         }
     }
     Estimator::new(c).unwrap()
-}
-
-/// A reading at `volume` everywhere whose pressures imply `forces` (mN).
-fn reading_for(est: &Estimator<f64>, volume: f64, forces: &[f64]) -> Reading<f64> {
-    let mut r = Reading::default();
-    for (i, (a, f)) in est.calibration().actuators.iter().zip(forces).enumerate() {
-        r.volumes_ul[i] = volume;
-        r.pressures_kpa[i] = a.ambient_kpa
-            + a.p_int_gauge_kpa.eval(volume)
-            + f / a.transmission_mn_per_kpa.eval(volume);
-    }
-    r
 }
 
 /// Every actuator pressed, one ring more on one side: the robot tilts, the

@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{actuator, paper_calibration};
+use common::{actuator, paper_calibration, reading_for};
 use estimator_core::{
     CalibrationError, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
     calibration::Field,
@@ -12,18 +12,6 @@ use estimator_core::{
 };
 use nalgebra::Vector4;
 use proptest::prelude::*;
-
-/// A reading at `volume` everywhere whose pressures imply `forces` (mN).
-fn reading_for(est: &Estimator<f64>, volume: f64, forces: &[f64]) -> Reading<f64> {
-    let mut r = Reading::default();
-    for (i, (a, f)) in est.calibration().actuators.iter().zip(forces).enumerate() {
-        r.volumes_ul[i] = volume;
-        r.pressures_kpa[i] = a.ambient_kpa
-            + a.p_int_gauge_kpa.eval(volume)
-            + f / a.transmission_mn_per_kpa.eval(volume);
-    }
-    r
-}
 
 fn estimator() -> Estimator<f64> {
     Estimator::new(paper_calibration()).unwrap()

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use estimator_core::{
-    Actuator, Calibration, Curve, ErrorLevel, calibration::CALIBRATION_VERSION,
+    Actuator, Calibration, Curve, ErrorLevel, Estimator, Reading, calibration::CALIBRATION_VERSION,
     error_model::MAX_ERROR_LEVELS,
 };
 
@@ -67,4 +67,16 @@ pub fn paper_calibration() -> Calibration<f64> {
             .map(|(i, (&p, z))| actuator(p, z, 0.8 + 0.1 * i as f64))
             .collect(),
     }
+}
+
+/// A reading at `volume` everywhere whose pressures imply `forces` (mN).
+pub fn reading_for(est: &Estimator<f64>, volume: f64, forces: &[f64]) -> Reading<f64> {
+    let mut r = Reading::default();
+    for (i, (a, f)) in est.calibration().actuators.iter().zip(forces).enumerate() {
+        r.volumes_ul[i] = volume;
+        r.pressures_kpa[i] = a.ambient_kpa
+            + a.p_int_gauge_kpa.eval(volume)
+            + f / a.transmission_mn_per_kpa.eval(volume);
+    }
+    r
 }
