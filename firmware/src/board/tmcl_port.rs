@@ -22,10 +22,11 @@
 //! manual, LPUART MODIR; imxrt-ral 0.6.2's `MODIR::TXRTSE` says the same),
 //! so nothing in software times the turnaround. LPUART6, on pins 0 and 1,
 //! has its RTS only on GPIO_EMC_29, which a Teensy 4.0 does not bring out
-//! (pin 54 of the 4.1): hence LPUART8. MODIR's transmitter bits may change
-//! only with the transmitter off, so they are set inside the HAL's
-//! `disable`. With /RE tied to DE the receiver is off while sending and its
-//! output floats: RX has a 22 kΩ pull-up, so that it idles high.
+//! (pin 54 of the 4.1): hence LPUART8. The values and their order (MODIR
+//! with the transmitter off, the pad last) are `tmcl::line_setup`'s, tested
+//! on the host; here each is one register write. With /RE tied to DE the
+//! receiver is off while sending and its output floats: RX has a 22 kΩ
+//! pull-up, so that it idles high.
 //!
 //! With the `rs485-auto-direction` feature pin 34 is left alone, for a
 //! transceiver that switches direction by itself. Whether or not it echoes
@@ -38,6 +39,9 @@ use core::cell::RefCell;
 
 use critical_section::Mutex;
 use embedded_io::{ErrorKind, ErrorType, Read, ReadReady, Write, WriteReady};
+use firmware::tmcl::line_setup::{
+    self, Direction, LineRegisters, MODIR_RXRTSE, MODIR_TXCTSE, MODIR_TXRTSE, MODIR_TXRTSPOL,
+};
 use heapless::Deque;
 use teensy4_bsp::{
     board::{self, Lpuart},
@@ -74,9 +78,9 @@ const FLUSH_PAUSE_CYCLES: u32 = board::ARM_FREQUENCY / 1_000_000;
 /// What the interrupt and the loop share.
 struct Line {
     uart: Lpuart,
-    /// A second handle to LPUART8, for CTRL.TIE alone (and MODIR at
-    /// open): the HAL changes interrupt enables only with the peripheral
-    /// disabled, which flushes it.
+    /// A second handle to LPUART8, for CTRL.TIE alone (and the direction
+    /// setup at open): the HAL changes interrupt enables only with the
+    /// peripheral disabled, which flushes it.
     ctrl: ral::lpuart::LPUART8,
     rx: Deque<u8, RX_RING>,
     tx: Deque<u8, TX_RING>,
@@ -163,14 +167,15 @@ impl TmclPort {
             Config::modify().set_pull_keeper(Some(PullKeeper::Pullup22k)),
         );
         let mut uart = board::lpuart(lpuart8, tx, rx, BAUD);
-        // SAFETY: an alias of LPUART8's registers that changes MODIR here,
-        // with the transmitter off, and later only CTRL.TIE, inside the same
-        // critical sections as every use of `uart`, so the two never race.
+        // SAFETY: an alias of LPUART8's registers that changes CTRL.TE and
+        // MODIR here, before the interrupt is unmasked and anything is sent,
+        // and later only CTRL.TIE, inside the same critical sections as every
+        // use of `uart`, so the two never race.
         let ctrl = unsafe { ral::lpuart::LPUART8::instance() };
         uart.disable(|uart| {
             uart.set_interrupts(Interrupts::RECEIVE_FULL | Interrupts::OVERRUN);
-            drive_direction(&ctrl, de);
         });
+        line_setup::set_up_direction(&mut DirectionRegisters { uart: &ctrl, de }, DIRECTION);
         let line = Line {
             uart,
             ctrl,
@@ -186,18 +191,50 @@ impl TmclPort {
     }
 }
 
-/// DE from the transmitter's RTS, active high, on pin 34 (ALT2:
-/// LPUART8_RTS_B). Call with the transmitter off.
-#[cfg(not(feature = "rs485-auto-direction"))]
-fn drive_direction(uart: &ral::lpuart::LPUART8, mut de: P34) {
-    ral::modify_reg!(ral::lpuart, uart, MODIR, TXRTSE: TXRTSE_1, TXRTSPOL: TXRTSPOL_1);
-    iomuxc::alternate(&mut de, 2);
-    iomuxc::clear_sion(&mut de);
+/// How this build switches the transceiver's direction.
+const DIRECTION: Direction = if cfg!(feature = "rs485-auto-direction") {
+    Direction::Auto
+} else {
+    Direction::DriveEnable
+};
+
+// The host-tested bit positions are imxrt-ral's.
+const _: () = {
+    use ral::lpuart::MODIR;
+    assert!(MODIR_TXCTSE == MODIR::TXCTSE::mask);
+    assert!(MODIR_TXRTSE == MODIR::TXRTSE::mask);
+    assert!(MODIR_TXRTSPOL == MODIR::TXRTSPOL::mask);
+    assert!(MODIR_RXRTSE == MODIR::RXRTSE::mask);
+};
+
+/// LPUART8 and pin 34 (GPIO_SD_B0_03) as `line_setup` writes them.
+struct DirectionRegisters<'a> {
+    uart: &'a ral::lpuart::LPUART8,
+    de: P34,
 }
 
-/// An auto-direction transceiver: pin 34 stays an unused input.
-#[cfg(feature = "rs485-auto-direction")]
-fn drive_direction(_: &ral::lpuart::LPUART8, _: P34) {}
+impl LineRegisters for DirectionRegisters<'_> {
+    fn set_transmitter_enable(&mut self, on: bool) {
+        ral::modify_reg!(ral::lpuart, self.uart, CTRL, TE: u32::from(on));
+    }
+
+    fn modify_modir(&mut self, clear: u32, set: u32) {
+        ral::modify_reg!(ral::lpuart, self.uart, MODIR, |modir| (modir & !clear)
+            | set);
+    }
+
+    fn set_de_pad_alt(&mut self, alt: u32) {
+        iomuxc::alternate(&mut self.de, alt);
+    }
+
+    fn set_de_pad_sion(&mut self, on: bool) {
+        if on {
+            iomuxc::set_sion(&mut self.de);
+        } else {
+            iomuxc::clear_sion(&mut self.de);
+        }
+    }
+}
 
 impl ErrorType for TmclPort {
     type Error = ErrorKind;

@@ -7,7 +7,8 @@
 //! deadline; and a round-robin [`PositionPoller`] that keeps each pump's
 //! last actual position with the time it was read and tells when the
 //! module has restarted ([`ResetDetection`]). [`SyringeGeometry`] turns a
-//! position into a volume.
+//! position into a volume. [`line_setup`] holds the register values that
+//! make the board's LPUART drive the RS-485 transceiver's direction.
 //!
 //! Bus time: one exchange is 9 bytes out and 9 back at 10 bits a byte (8N1),
 //! `180 / baud` seconds plus the module's turnaround ([`exchange_time_us`]):
@@ -16,6 +17,7 @@
 //! a round over as many cycles as the baud rate needs.
 
 mod codec;
+pub mod line_setup;
 mod poller;
 mod reset;
 mod syringe;

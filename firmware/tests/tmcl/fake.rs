@@ -60,7 +60,8 @@ impl FakeModule {
         self.user_variables.clear();
     }
 
-    fn reply(&mut self, request: &Request) -> Option<Reply> {
+    /// Its answer to `request`; `None` for one it ignores.
+    pub fn reply(&mut self, request: &Request) -> Option<Reply> {
         if self.silent.contains(&request.command)
             || (request.command == command::GAP && self.dead.contains(&request.motor))
         {
