@@ -77,6 +77,8 @@ impl Registers {
         (self.pad_mux & MUX_MODE == 2).then_some(rts_asserted == (self.modir & TXRTSPOL != 0))
     }
 
+    /// Logs `access` with pin 34's idle level after it (`None` too while
+    /// MODIR holds flow-control bits the model does not simulate).
     fn record(&mut self, access: Access) {
         let pin = if self.modir & (RXRTSE | TXCTSE) == 0 {
             self.de_pin(false)
