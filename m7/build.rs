@@ -11,8 +11,8 @@ mod vectors;
 use std::{error::Error, fs, io::Read, path::Path};
 
 use estimator_core::{
-    Actuator, Calibration, Curve, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
-    calibration::CALIBRATION_VERSION,
+    Actuator, Calibration, Curve, Estimator, History, MAX_ACTUATORS, Preload, Reading, Settings,
+    Status, calibration::CALIBRATION_VERSION,
 };
 use heapless::String;
 use vectors::{CalibrationVector, Outcome, StepVector, Validation, frame};
@@ -78,7 +78,7 @@ fn main() -> Result<()> {
     fs::write(out.join("calibrations.postcard"), &bytes)?;
 
     let mut cases = Vec::new();
-    let rows = trial_rows(&sample)?;
+    let rows = trial_rows(&sample, &Estimator::new(sample_cal.cast::<f32>())?)?;
     // Vector 0 is the typical reading the instruction count reports: the
     // middle of trans_1, every actuator inflated and the robot deflected.
     let typical = rows
@@ -86,19 +86,19 @@ fn main() -> Result<()> {
         .find(|(label, _)| label == "trans_1 row 1002")
         .cloned()
         .ok_or("trans_1 has no row 1002")?;
-    cases.push(Case::new(0, None, typical.0.clone(), typical.1));
-    for (i, (label, reading)) in rows.into_iter().enumerate() {
+    cases.push(Case::new(0, None, typical.0.clone(), typical.1).with(typical.2.clone()));
+    for (i, (label, reading, preload)) in rows.into_iter().enumerate() {
         // Every fifth row with the paper's threshold of 0 mN, the rest with
         // the noise floors; every third with the volumes moving.
         let threshold = (i % 5 == 4).then_some(0.0);
-        let mut case = Case::new(0, threshold, label, reading);
+        let mut case = Case::new(0, threshold, label, reading).with(preload);
         if i % 3 == 1 {
             case.moving = ALL_MOVING;
         }
         cases.push(case);
     }
     cases.extend(edge_cases(&typical.1, &soft)?);
-    cases.extend(contact_loss_cases(&typical.1, &sample_cal));
+    cases.extend(contact_loss_cases(&typical.1, &sample_cal)?);
 
     let mut bytes = Vec::new();
     for (seq, case) in cases.iter().enumerate() {
@@ -142,6 +142,8 @@ struct Case {
     moving: u8,
     label: std::string::String,
     reading: Reading<f32>,
+    /// The preloads learnt before this reading.
+    preload: Preload<f32>,
     /// The exact status and (if given) alarm an edge case must come out with.
     must: Option<(Status, Option<bool>)>,
 }
@@ -159,8 +161,13 @@ impl Case {
             moving: 0,
             label: label.into(),
             reading,
+            preload: Preload::default(),
             must: None,
         }
+    }
+
+    fn with(self, preload: Preload<f32>) -> Self {
+        Self { preload, ..self }
     }
 
     fn must(self, status: Status, alarm: bool) -> Self {
@@ -200,7 +207,8 @@ impl Case {
             volumes_ul: self.reading.volumes_ul.map(f64::from),
             pressures_kpa: self.reading.pressures_kpa.map(f64::from),
         };
-        let host = device.step(&settings, &self.reading, self.moving);
+        let mut after = self.preload.clone();
+        let host = device.step(&settings, &self.reading, self.moving, &mut after);
         if let Some((status, alarm)) = self.must
             && (host.status != status || alarm.is_some_and(|a| a != host.alarm))
         {
@@ -221,7 +229,14 @@ impl Case {
             volumes_ul: self.reading.volumes_ul,
             pressures_kpa: self.reading.pressures_kpa,
             host: Outcome::of(&host),
-            reference: Outcome::of(&reference.step(&settings64, &reading64, self.moving)),
+            reference: Outcome::of(&reference.step(
+                &settings64,
+                &reading64,
+                self.moving,
+                &mut self.preload.cast(),
+            )),
+            preload: self.preload.clone(),
+            preload_after: after,
             frame: heapless::Vec::from_slice(encoded).map_err(|_| "frame too long")?,
         })
     }
@@ -243,8 +258,13 @@ fn vector_trials() -> Result<Vec<&'static str>> {
     Ok(moved.chain([contact, DRIFT_TRIAL]).collect())
 }
 
-/// Evenly spaced rows of each trial, as the host parses them (f64, then f32).
-fn trial_rows(sample: &Path) -> Result<Vec<(std::string::String, Reading<f32>)>> {
+/// Evenly spaced rows of each trial, as the host parses them (f64, then f32),
+/// each with the preloads learnt by the rows before it (the whole trial
+/// stepped through `estimator` as the device steps it).
+fn trial_rows(
+    sample: &Path,
+    estimator: &Estimator<f32>,
+) -> Result<Vec<(std::string::String, Reading<f32>, Preload<f32>)>> {
     let mut rows = Vec::new();
     for name in vector_trials()? {
         let path = sample.join(format!("{name}.csv.gz"));
@@ -267,9 +287,10 @@ fn trial_rows(sample: &Path) -> Result<Vec<(std::string::String, Reading<f32>)>>
         }
         let body: Vec<&str> = lines.collect();
         let stride = (body.len() / ROWS_PER_TRIAL).max(1);
-        let picks = (0..ROWS_PER_TRIAL).map(|k| k * stride).chain([1000]);
-        for index in picks.filter(|&i| i < body.len()) {
-            let cells: Vec<&str> = body[index].split(',').collect();
+        let picked = |i: usize| i == 1000 || (i % stride == 0 && i / stride < ROWS_PER_TRIAL);
+        let mut history = History::default();
+        for (index, line) in body.iter().enumerate() {
+            let cells: Vec<&str> = line.split(',').collect();
             let cell = |c: usize| -> Result<f32> {
                 match cells.get(c).map(|s| s.trim()) {
                     None | Some("") => Ok(f32::NAN),
@@ -281,8 +302,13 @@ fn trial_rows(sample: &Path) -> Result<Vec<(std::string::String, Reading<f32>)>>
                 reading.volumes_ul[i] = cell(v[i])?;
                 reading.pressures_kpa[i] = cell(p[i])?;
             }
+            let preload = history.preload().clone();
+            history.step(estimator, &Settings::default(), &reading);
+            if !picked(index) {
+                continue;
+            }
             // Line numbers as a person counts them, header = 1.
-            rows.push((format!("{name} row {}", index + 2), reading));
+            rows.push((format!("{name} row {}", index + 2), reading, preload));
         }
     }
     Ok(rows)
@@ -476,7 +502,7 @@ fn edge_cases(typical: &Reading<f32>, soft: &Calibration<f64>) -> Result<Vec<Cas
 /// free-inflation pressure (at the threshold's edge: counted both ways),
 /// one well below it (surely free), one at its noise floor (uncertain),
 /// and a whole ring free (the other cannot hold the robot's tilt).
-fn contact_loss_cases(typical: &Reading<f32>, calibration: &Calibration<f64>) -> Vec<Case> {
+fn contact_loss_cases(typical: &Reading<f32>, calibration: &Calibration<f64>) -> Result<Vec<Case>> {
     // The pressure at which actuator `i`'s force is `f_mn`.
     let at = |r: &Reading<f32>, i: usize, f_mn: f64| {
         let a = &calibration.actuators[i];
@@ -496,12 +522,30 @@ fn contact_loss_cases(typical: &Reading<f32>, calibration: &Calibration<f64>) ->
     let case = |label: &str, r: Reading<f32>| Case::new(0, None, label, r);
     let mut moving = case("lost 4, moving", free(&[3], &|_| 0.0));
     moving.moving = ALL_MOVING;
-    vec![
+    // The typical reading held long enough for its preloads to be learnt.
+    let device = Estimator::new(calibration.cast::<f32>())?;
+    let mut history = History::default();
+    for _ in 0..2 * estimator_core::motion::MOVED_READINGS {
+        history.step(&device, &Settings::default(), typical);
+    }
+    let learnt = history.preload().clone();
+    if learnt.learnt().is_none() {
+        return Err("the typical reading learnt no preloads".into());
+    }
+    let known = |label: &str, r: Reading<f32>| case(label, r).with(learnt.clone());
+    Ok(vec![
         case("lost 4", free(&[3], &|_| 0.0)).must_status(Status::empty()),
         case("lost 4, well below", free(&[3], &|_| -200.0)).must_status(Status::empty()),
         case("4 at its noise floor", free(&[3], &floor)).must_status(Status::empty()),
         moving.must_status(Status::empty()),
         case("lost 1, 2, 3", free(&[0, 1, 2], &|_| -200.0)).must(Status::CONTACT_LOST, true),
         case("lost 1, 2, 3 uncertain", free(&[0, 1, 2], &floor)).must(Status::CONTACT_LOST, true),
-    ]
+        known("lost 4, preloads learnt", free(&[3], &|_| 0.0)).must_status(Status::empty()),
+        known("4 at its floor, preloads learnt", free(&[3], &floor)).must_status(Status::empty()),
+        known(
+            "lost 1, 2, 3, preloads learnt",
+            free(&[0, 1, 2], &|_| -200.0),
+        )
+        .must(Status::CONTACT_LOST, true),
+    ])
 }

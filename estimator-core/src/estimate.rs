@@ -16,6 +16,7 @@ use crate::{
     error_model::errors_at,
     geometry::Geometry,
     ldlt::Ldlt4,
+    preload::{self, Preload},
 };
 
 bitflags! {
@@ -296,22 +297,34 @@ impl<T: Real> Estimator<T> {
     /// One estimate (docs/interfaces.md "The estimator") with its error
     /// bounds ("Error bounds"). `moving` has bit `i` set where actuator
     /// `i + 1`'s volume moved lately ([`crate::motion::Motion`]): its
-    /// pressure then has its hysteresis in its variance.
+    /// pressure then has its hysteresis in its variance. `preload` is the
+    /// window of preloads learnt ([`crate::preload`]): the step takes this
+    /// reading into it, and learns from it where every actuator holds.
     ///
     /// An actuator that has lost the lumen pushes nothing and holds
     /// nothing: the step is sure one holds when its force is above the
     /// contact threshold by more than [`HOLD_Z`] of its own deviations.
-    /// Where one is not, the robot is between two ends (the deployed
-    /// preloads balance, `H p = 0`, and the lost one's preload `p_j` is
+    /// Where one is not, and the preloads `p` are known, the deflection is
+    /// exact whether it still holds or not: with `A` the sure ones and the
+    /// preloads balanced (`H p = 0`), `K_A u = Σ_A hᵢ fᵢ + Σ_{j∉A} hⱼ pⱼ`,
+    /// and `pⱼ`'s error takes the place of `fⱼ`'s in the bound. Where the
+    /// preloads are not known, the robot is between two ends (`p_j` is
     /// somewhere between its force now and the force at which it let go):
     /// `u_A = K_A⁻¹ w`, `K_A` of the sure ones (its preload gone from the
     /// balance) and `u_B = K⁻¹ w`, `K` of all (it just let go). The
-    /// deflection is `u_B`, eq. 9 as the paper has it (a preloaded
+    /// deflection is then `u_B`, eq. 9 as the paper has it (a preloaded
     /// actuator that only just let go is nearest it); the bound is the
     /// wider of the two ends' (the tip on the segment between them is no
-    /// longer than the longer end). Where the sure ones cannot hold the robot in some direction,
-    /// [`Status::CONTACT_LOST`].
-    pub fn step(&self, settings: &Settings<T>, reading: &Reading<T>, moving: u8) -> Estimate<T> {
+    /// longer than the longer end). Where the sure ones cannot hold the
+    /// robot in some direction, [`Status::CONTACT_LOST`].
+    pub fn step(
+        &self,
+        settings: &Settings<T>,
+        reading: &Reading<T>,
+        moving: u8,
+        preload: &mut Preload<T>,
+    ) -> Estimate<T> {
+        preload.tick(moving);
         let nan = T::nan();
         let mut status = Status::empty();
         let mut contact = 0u8;
@@ -399,9 +412,8 @@ impl<T: Real> Estimator<T> {
         // eq. 5, in mN and mN·mm
         let w = self.geometry.wrench(forces_mn.get(..n).unwrap_or(&[]));
         estimate.wrench = Wrench::of([w[0], w[1], w[2] * milli, w[3] * milli]);
-        let errors = errors.as_slice();
         if modelled {
-            let var_w = bound::wrench_variance(self.geometry.rows(), errors);
+            let var_w = bound::wrench_variance(self.geometry.rows(), &errors);
             let micro = T::of(1e-6);
             estimate.wrench_sd = Wrench::of([
                 var_w[0].root(),
@@ -410,12 +422,39 @@ impl<T: Real> Estimator<T> {
                 (var_w[3] * micro).root(),
             ]);
         }
-        // eqs. 8–9, in N, N·mm, mm and rad: with the sure actuators, and
-        // (if any is not) with all, the two ends of where the robot can be.
-        let w_n = w * milli;
-        let sure = self.solve(&held, &w_n);
+        // eqs. 8–9, in N, N·mm, mm and rad: with the sure actuators and the
+        // learnt preloads of the others (exact); without those, with all
+        // too, the two ends of where the robot can be.
         let every = u8::MAX >> (8 - n.clamp(1, 8));
-        let all = (held_bits != every).then(|| self.solve(&stiffness, &w_n));
+        let learnt = if held_bits != every && modelled {
+            preload.learnt()
+        } else {
+            None
+        };
+        let mut w_sure = w;
+        if let Some(p) = &learnt {
+            // `Σ_A hᵢ fᵢ + Σ_{j∉A} hⱼ pⱼ`, and `pⱼ`'s error for `fⱼ`'s (the
+            // ends below then use `errors` no more).
+            let mut f_a = forces_mn;
+            let learnt_j = p.preload_mn.iter().zip(&p.variance_mn2);
+            for (i, ((f, e), (&pj, &var))) in f_a
+                .iter_mut()
+                .zip(errors.iter_mut())
+                .zip(learnt_j)
+                .enumerate()
+            {
+                if held_bits & (1 << i) == 0 {
+                    *f = pj;
+                    e.force_mn2 = var;
+                }
+            }
+            w_sure = self.geometry.wrench(f_a.get(..n).unwrap_or(&[]));
+        }
+        let errors = errors.as_slice();
+        let w_n = w * milli;
+        let sure = self.solve(&held, &(w_sure * milli));
+        let two_ends = held_bits != every && (learnt.is_none() || sure.is_none());
+        let all = two_ends.then(|| self.solve(&stiffness, &w_n));
         let lever = settings.lever_mm;
         let mut ends: [Option<End<T>>; 2] = [None, None];
         let end = |(ldlt, u), in_k| Some(End { ldlt, u, in_k });
@@ -445,6 +484,14 @@ impl<T: Real> Estimator<T> {
             };
             estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
             estimate.tip_mm = tip_mm(&u, lever);
+            // Every actuator surely holds, nothing flagged and the volumes
+            // still: a row to learn the preloads from.
+            if other.is_none() && held_bits == every && status.is_empty() && moving == 0 {
+                let forces = forces_mn.get(..n).unwrap_or(&[]);
+                let k = stiffness.get(..n).unwrap_or(&[]);
+                let rows = self.geometry.rows();
+                preload.learn(preload::sample(rows, &a.ldlt, &a.u, forces, k, errors));
+            }
         }
         let mut bounded = false;
         if modelled {

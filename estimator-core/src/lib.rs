@@ -16,7 +16,9 @@
 //! - [`settings`]: the contact threshold and the alarm's geometry, checked.
 //! - [`alarm`]: the alarm rule's latch, the same on the device and offline.
 //! - [`zeroing`]: ambient pressure from a recording's zero-volume start.
+//! - [`history`]: what the step keeps across readings, one type for all.
 //! - [`motion`]: which volumes moved lately (hysteresis in the bounds).
+//! - [`preload`]: each actuator's preload, learnt while all hold.
 //! - [`plausibility`]: readings well-formed but impossible (a frozen
 //!   sensor, a pressure below the free-inflation curve), across cycles.
 //! - [`fit`]: building a calibration from characterisation sweeps (host side).
@@ -31,9 +33,11 @@ pub mod error_model;
 pub mod estimate;
 pub mod fit;
 pub mod geometry;
+pub mod history;
 mod ldlt;
 pub mod motion;
 pub mod plausibility;
+pub mod preload;
 mod real;
 pub mod settings;
 pub mod zeroing;
@@ -46,7 +50,9 @@ pub use estimate::{
     Deflection, Estimate, Estimator, Reading, Status, Wrench, tip_mm, tip_vector_mm,
 };
 pub use geometry::Geometry;
+pub use history::History;
 pub use ldlt::Ldlt4;
+pub use preload::Preload;
 pub use real::Real;
 pub use settings::{Settings, SettingsError};
 

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{error_model, paper_calibration, reading_for};
-use estimator_core::{AlarmLatch, Estimator, Settings, Status, bound};
+use estimator_core::{AlarmLatch, Estimator, Preload, Settings, Status, bound};
 
 /// A deterministic standard normal (Box–Muller on a 64-bit LCG).
 struct Normal(u64);
@@ -53,7 +53,7 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
         ..Settings::default()
     };
     let clean = reading_for(&est, VOLUME_UL, &TILTED);
-    let truth = est.step(&settings, &clean, 0);
+    let truth = est.step(&settings, &clean, 0, &mut Preload::default());
     assert!(
         truth.tip_mm > 1.0 && truth.tip_mm < 1.45,
         "{}",
@@ -69,7 +69,7 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
         for p in r.pressures_kpa.iter_mut().take(6) {
             *p += sigma * normal.sample();
         }
-        let e = est.step(&settings, &r, 0);
+        let e = est.step(&settings, &r, 0, &mut Preload::default());
         assert_eq!(e.status, Status::empty());
         covered += usize::from(truth.tip_mm <= e.tip_bound_mm);
         covered_alarm += usize::from(truth.tip_mm <= e.alarm_bound_mm);
@@ -97,7 +97,10 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
     );
     // In contact the force is linear in the pressure: the wrench's SD is exact.
     let spread_fx = (sum_fx2 / n as f64).sqrt();
-    let sd_fx = est.step(&settings, &clean, 0).wrench_sd.fx_mn;
+    let sd_fx = est
+        .step(&settings, &clean, 0, &mut Preload::default())
+        .wrench_sd
+        .fx_mn;
     assert!(
         (spread_fx / sd_fx - 1.0).abs() < 0.05,
         "{spread_fx} vs {sd_fx}"
@@ -112,6 +115,7 @@ fn the_wrench_sd_is_the_pressure_noise_through_a_and_h() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &TILTED),
         0,
+        &mut Preload::default(),
     );
     let mut var_fx = 0.0;
     for (a, h) in est
@@ -135,7 +139,12 @@ fn each_error_source_widens_the_bound() {
             a.error_model.iter_mut().for_each(edit);
         }
         let est = Estimator::new(c).unwrap();
-        est.step(&settings, &reading_for(&est, VOLUME_UL, &TILTED), 0)
+        est.step(
+            &settings,
+            &reading_for(&est, VOLUME_UL, &TILTED),
+            0,
+            &mut Preload::default(),
+        )
     };
     let bound_with = |edit: &dyn Fn(&mut estimator_core::ErrorLevel<f64>)| on(6, edit);
     let base = bound_with(&|_| {});
@@ -170,9 +179,19 @@ fn a_light_contact_below_the_threshold_widens_the_bound() {
     let settings = Settings::default();
     let mut forces = TILTED;
     forces[0] = -threshold;
-    let free = est.step(&settings, &reading_for(&est, VOLUME_UL, &forces), 0);
+    let free = est.step(
+        &settings,
+        &reading_for(&est, VOLUME_UL, &forces),
+        0,
+        &mut Preload::default(),
+    );
     forces[0] = 0.8 * threshold;
-    let light = est.step(&settings, &reading_for(&est, VOLUME_UL, &forces), 0);
+    let light = est.step(
+        &settings,
+        &reading_for(&est, VOLUME_UL, &forces),
+        0,
+        &mut Preload::default(),
+    );
     // Both read out of contact, with the same estimate...
     assert_eq!(free.contact & 1, 0);
     assert_eq!(light.contact & 1, 0);
@@ -240,7 +259,12 @@ fn without_an_error_model_the_bound_is_refused_and_the_alarm_stays_up() {
     c.actuators[2].error_model.clear();
     let est = Estimator::new(c).unwrap();
     let settings = Settings::default();
-    let e = est.step(&settings, &reading_for(&est, VOLUME_UL, &[450.0; 6]), 0);
+    let e = est.step(
+        &settings,
+        &reading_for(&est, VOLUME_UL, &[450.0; 6]),
+        0,
+        &mut Preload::default(),
+    );
     assert_eq!(e.status, Status::NO_ERROR_MODEL);
     assert!(
         e.tip_mm.is_finite() && e.tip_mm < 0.1,

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{paper_calibration, reading_for};
-use estimator_core::{Estimate, Estimator, Settings, Status, tip_vector_mm};
+use estimator_core::{Estimate, Estimator, Preload, Settings, Status, tip_vector_mm};
 use nalgebra::Vector4;
 
 const VOLUME_UL: f64 = 500.0;
@@ -66,6 +66,7 @@ fn a_lost_actuator_leaves_the_robot_between_the_two_ends_and_under_the_bound() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &mut Preload::default(),
     );
     assert_eq!(e.status, Status::empty());
     assert_eq!(e.contact, 0b11_0111);
@@ -99,6 +100,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &mut Preload::default(),
     );
     assert_eq!(e.status, Status::empty());
     assert_eq!(e.contact, 0b11_1111);
@@ -116,6 +118,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &mut Preload::default(),
     );
     let (_, tip_a) = solved(&est, &e, &holding);
     let (ub, tip_b) = solved(&est, &e, &[true; 6]);
@@ -127,6 +130,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &mut Preload::default(),
     );
     let (u, _) = solved(&est, &e, &[true; 6]);
     assert!((deflection(&e) - u).norm() < 1e-9);
@@ -143,6 +147,7 @@ fn a_ring_off_the_wall_cannot_hold_the_tilt_and_raises_the_alarm() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &mut Preload::default(),
     );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm);
@@ -153,6 +158,7 @@ fn a_ring_off_the_wall_cannot_hold_the_tilt_and_raises_the_alarm() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &mut Preload::default(),
     );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm && e.tip_bound_mm.is_nan());
@@ -167,6 +173,7 @@ fn nothing_pressed_holds_nothing() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &[0.0; 6]),
         0,
+        &mut Preload::default(),
     );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm);
@@ -175,7 +182,12 @@ fn nothing_pressed_holds_nothing() {
         contact_threshold_mn: Some(5000.0),
         ..Settings::default()
     };
-    let e = est.step(&high, &reading_for(&est, VOLUME_UL, &PUSHED), 0);
+    let e = est.step(
+        &high,
+        &reading_for(&est, VOLUME_UL, &PUSHED),
+        0,
+        &mut Preload::default(),
+    );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm && e.tip_bound_mm.is_nan());
 }

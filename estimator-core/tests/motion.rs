@@ -1,14 +1,14 @@
 //! The volumes' motion: hysteresis in the bound while a volume moved
 //! lately, the same whether a recording is replayed whole or in chunks
-//! with [`HISTORY`] readings of lead-in.
+//! with [`LEAD_IN`] readings of lead-in (the preloads learnt too).
 
 mod common;
 
 use common::{paper_calibration, reading_for};
 use estimator_core::{
-    Estimate, Estimator, Reading, Settings,
+    Estimate, Estimator, History, Preload, Reading, Settings,
+    history::LEAD_IN,
     motion::{MOVED_READINGS, Motion},
-    plausibility::{HISTORY, Plausibility},
 };
 use proptest::prelude::*;
 
@@ -45,8 +45,8 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
     let est = estimator();
     let r = reading_for(&est, 500.0, &[500.0, 400.0, 380.0, 420.0, 400.0, 390.0]);
     let settings = Settings::default();
-    let still = est.step(&settings, &r, 0);
-    let moving = est.step(&settings, &r, 0b11_1111);
+    let still = est.step(&settings, &r, 0, &mut Preload::default());
+    let moving = est.step(&settings, &r, 0b11_1111, &mut Preload::default());
     assert_eq!(still.deflection, moving.deflection);
     assert!(moving.tip_bound_mm > still.tip_bound_mm);
     assert!(moving.wrench_sd.fx_mn > still.wrench_sd.fx_mn);
@@ -58,27 +58,24 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
             .for_each(|l| l.hysteresis_kpa = 0.0);
     }
     let est = Estimator::new(cal).unwrap();
-    let still = est.step(&settings, &r, 0);
+    let still = est.step(&settings, &r, 0, &mut Preload::default());
     assert_eq!(
         still.tip_bound_mm,
-        est.step(&settings, &r, 0b11_1111).tip_bound_mm
+        est.step(&settings, &r, 0b11_1111, &mut Preload::default())
+            .tip_bound_mm
     );
     // Only the actuator that moved gains its hysteresis.
     let est = estimator();
-    let one = est.step(&settings, &r, 0b1);
+    let one = est.step(&settings, &r, 0b1, &mut Preload::default());
     assert!(one.tip_bound_mm < moving.tip_bound_mm);
 }
 
 /// The step as the device and `estimate` run it, row by row.
 fn replay(est: &Estimator<f64>, readings: &[Reading<f64>]) -> Vec<Estimate<f64>> {
-    let (mut motion, mut plausibility) = (Motion::default(), Plausibility::default());
+    let mut history = History::default();
     readings
         .iter()
-        .map(|r| {
-            let mut e = est.step(&Settings::default(), r, motion.update(r));
-            e.flag(plausibility.check(est, r));
-            e
-        })
+        .map(|r| history.step(est, &Settings::default(), r))
         .collect()
 }
 
@@ -87,22 +84,29 @@ proptest! {
 
     #[test]
     fn a_replay_in_chunks_gives_the_rows_of_the_whole(
-        runs in prop::collection::vec((0usize..3, 0u8..64, 1usize..150, -50.0f64..600.0), 1..8),
-        cut in 0usize..600,
+        runs in prop::collection::vec(
+            (0usize..3, 0u8..64, 1usize..600, -50.0f64..600.0, -50.0f64..600.0),
+            1..8,
+        ),
+        cut in 0usize..4000,
     ) {
         let est = estimator();
         // Runs of readings: volumes that stand or step (per actuator), forces
         // from free to pressed; noise only on the pressures' last bits.
         let mut readings = Vec::new();
         let mut volume = [500.0; 6];
-        for (k, &(kind, movers, len, force)) in runs.iter().enumerate() {
+        // Actuator 1's force apart: it lets go where the others hold, after
+        // rows that learnt the preloads.
+        for (k, &(kind, movers, len, force, lone)) in runs.iter().enumerate() {
             for j in 0..len {
                 for (i, v) in volume.iter_mut().enumerate() {
                     if movers & (1 << i) != 0 && (kind == 0 || j == 0) {
                         *v += if k % 2 == 0 { 0.25 } else { -0.25 };
                     }
                 }
-                let mut r = reading_for(&est, 500.0, &[force; 6]);
+                let mut forces = [force; 6];
+                forces[0] = lone;
+                let mut r = reading_for(&est, 500.0, &forces);
                 for (i, &v) in volume.iter().enumerate() {
                     r.volumes_ul[i] = v;
                     if kind != 2 {
@@ -114,7 +118,7 @@ proptest! {
         }
         let whole = replay(&est, &readings);
         let cut = cut.min(readings.len());
-        let lead = cut.saturating_sub(HISTORY);
+        let lead = cut.saturating_sub(LEAD_IN);
         let chunk = replay(&est, &readings[lead..]);
         for (row, (a, b)) in whole[cut..].iter().zip(&chunk[cut - lead..]).enumerate() {
             prop_assert_eq!(format!("{a:?}"), format!("{b:?}"), "row {} after the cut", row);

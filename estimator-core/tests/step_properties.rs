@@ -9,9 +9,8 @@
 //! latch raises the device's alarm with it.
 
 use estimator_core::{
-    Actuator, AlarmLatch, Calibration, Curve, Estimate, Estimator, MAX_ACTUATORS, Reading, Real,
-    Settings, calibration::CALIBRATION_VERSION, error_model::ErrorLevel, motion::Motion,
-    plausibility::Plausibility,
+    Actuator, AlarmLatch, Calibration, Curve, Estimate, Estimator, History, MAX_ACTUATORS, Reading,
+    Real, Settings, calibration::CALIBRATION_VERSION, error_model::ErrorLevel,
 };
 use proptest::prelude::*;
 
@@ -258,12 +257,10 @@ fn run<T: Real>(
     readings: &[Reading<T>],
 ) -> Result<(), TestCaseError> {
     let n = estimator.len();
-    let mut plausibility = Plausibility::default();
-    let mut motion = Motion::default();
+    let mut history = History::default();
     let mut latch = AlarmLatch::default();
     for r in readings {
-        let mut e = estimator.step(settings, r, motion.update(r));
-        e.flag(plausibility.check(estimator, r));
+        let e = history.step(estimator, settings, r);
         check(&e, n, settings.admissible_radius_mm)?;
         let alarm = latch.update(e.alarm, e.tip_mm, settings);
         prop_assert!(

@@ -14,8 +14,8 @@ use core::{fmt::Write as _, task::Poll};
 use embedded_hal::{digital::OutputPin, i2c::I2c};
 use embedded_io::{Read, ReadReady, Write, WriteReady};
 use estimator_core::{
-    AlarmLatch, Calibration, Estimate, Estimator, MAX_ACTUATORS, Reading, Settings, Status,
-    motion::Motion, plausibility::Plausibility, zeroing::AmbientZeroing,
+    AlarmLatch, Calibration, Estimate, Estimator, History, MAX_ACTUATORS, Reading, Settings,
+    Status, zeroing::AmbientZeroing,
 };
 use protocol::{
     CalibrationSource, DeviceMessage, DeviceState, EstimateFrame, Hello, HostMessage, LogLevel,
@@ -145,8 +145,8 @@ pub struct Device<S, U, A, L, const N: usize> {
     estimator: Option<Estimator<f32>>,
     calibration_source: CalibrationSource,
     zeroing: AmbientZeroing<f32>,
-    plausibility: Plausibility<f32>,
-    motion: Motion<f32>,
+    /// The step's memory across readings (motion, plausibility, preloads).
+    history: History<f32>,
     upload: UploadAssembler<CALIBRATION_BLOB_MAX>,
     /// Where a calibration is decoded before it is checked.
     staging: Calibration<f32>,
@@ -261,8 +261,7 @@ where
             estimator: None,
             calibration_source: CalibrationSource::None,
             zeroing: AmbientZeroing::default(),
-            plausibility: Plausibility::default(),
-            motion: Motion::default(),
+            history: History::default(),
             upload: UploadAssembler::new(),
             staging: Calibration::empty([f32::NAN; 2]),
             config,
@@ -419,9 +418,7 @@ where
             let ambient = self.zeroing.ambient_kpa(estimator.calibration());
             estimator.set_ambient_kpa(&ambient);
         }
-        let moving = self.motion.update(reading);
-        let mut estimate = estimator.step(&self.config.settings, reading, moving);
-        estimate.flag(self.plausibility.check(estimator, reading));
+        let estimate = self.history.step(estimator, &self.config.settings, reading);
         (estimate, faults)
     }
 
@@ -518,6 +515,8 @@ where
                 if let (Some(estimator), Some(ambient)) = (&mut self.estimator, ambient) {
                     estimator.set_ambient_kpa(&ambient);
                 }
+                // Preloads learnt with the old calibration's curves are not the new one's.
+                self.history = History::default();
                 let id = self.calibration_id();
                 self.calibration_source = CalibrationSource::Uploaded;
                 self.log(LogLevel::Info, format_args!("calibration {id:08x} loaded"));

@@ -181,12 +181,17 @@ fn check_steps(
             ..Settings::default()
         };
         let reading = vector.reading();
-        let estimate = step::step(estimator, &settings, &reading, vector.moving);
+        let mut preload = vector.preload.clone();
+        let estimate = step::step(estimator, &settings, &reading, vector.moving, &mut preload);
         check_estimate(&mut tally, &vector, &estimate);
+        if preload != vector.preload_after {
+            say!("mismatch preload {}", vector.label);
+            frame_failures += 1;
+        }
         let message = frame(seq as u32, &reading, &estimate, estimator.len());
         frames += 1;
         frame_failures += u32::from(!frame_matches(&vector, &message, &mut buf)?);
-        let (insns, bytes) = measure_step(counter, estimator, settings, reading, vector.moving)?;
+        let (insns, bytes) = measure_step(counter, estimator, settings, reading, &vector)?;
         if insns > worst.0 {
             worst = (insns, vector.label.clone());
         }
@@ -253,14 +258,19 @@ fn measure_step(
     estimator: &Estimator<f32>,
     settings: Settings<f32>,
     reading: Reading<f32>,
-    moving: u8,
+    vector: &StepVector,
 ) -> Result<(u32, usize), &'static str> {
+    // The calls take the state on from each other (ticked, maybe learnt
+    // once more): a copy per call would count the copy.
+    let mut preload = vector.preload.clone();
+    let moving = vector.moving;
     let mut once = || {
         black_box(step::step(
             black_box(estimator),
             black_box(&settings),
             black_box(&reading),
             black_box(moving),
+            black_box(&mut preload),
         ));
     };
     let insns = counter

@@ -3,7 +3,7 @@
 //! with its deflection taken through an SVD pseudo-inverse of `K`, the kind
 //! of change to the hot path that the step's instruction budget must catch.
 
-use estimator_core::{Estimate, Estimator, Reading, Settings};
+use estimator_core::{Estimate, Estimator, Preload, Reading, Settings};
 
 /// One estimate, as the device loop runs it.
 #[cfg(not(feature = "regression-pinv"))]
@@ -13,8 +13,9 @@ pub fn step(
     settings: &Settings<f32>,
     reading: &Reading<f32>,
     moving: u8,
+    preload: &mut Preload<f32>,
 ) -> Estimate<f32> {
-    estimator.step(settings, reading, moving)
+    estimator.step(settings, reading, moving, preload)
 }
 
 /// One estimate with the deliberate regression: `u = K⁺ w` by SVD.
@@ -25,11 +26,12 @@ pub fn step(
     settings: &Settings<f32>,
     reading: &Reading<f32>,
     moving: u8,
+    preload: &mut Preload<f32>,
 ) -> Estimate<f32> {
     use estimator_core::{MAX_ACTUATORS, tip_mm};
     use nalgebra::Vector4;
 
-    let mut e = estimator.step(settings, reading, moving);
+    let mut e = estimator.step(settings, reading, moving, preload);
     if !e.status.is_empty() {
         return e;
     }

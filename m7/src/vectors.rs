@@ -3,7 +3,8 @@
 //! file in `OUT_DIR` is a plain sequence of postcard values.
 
 use estimator_core::{
-    Calibration, CalibrationError, Deflection, Estimate, MAX_ACTUATORS, Reading, Real, Wrench,
+    Calibration, CalibrationError, Deflection, Estimate, MAX_ACTUATORS, Preload, Reading, Real,
+    Wrench,
 };
 use heapless::{String, Vec};
 use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
@@ -74,6 +75,10 @@ pub struct StepVector {
     pub host: Outcome<f32>,
     /// The same step in f64, on the same numbers widened: the precision reference.
     pub reference: Outcome<f64>,
+    /// The preloads learnt before this reading (the step's state).
+    pub preload: Preload<f32>,
+    /// The host's preloads after the step (it learns where all hold).
+    pub preload_after: Preload<f32>,
     /// The host's frame of [`frame`] for this estimate, as `protocol::encode` writes it.
     pub frame: Vec<u8, MAX_DEVICE_FRAME_LEN>,
 }

@@ -2,7 +2,7 @@
 //! simulated sensors, mux and pump controller (issue 3).
 
 use estimator_core::{
-    Calibration, Estimator, Reading, Settings, Status, motion::Motion, zeroing::AmbientZeroing,
+    Calibration, Estimator, History, Reading, Settings, Status, zeroing::AmbientZeroing,
 };
 use firmware::Cycle;
 use protocol::{CalibrationSource, DeviceState, status::Fault};
@@ -87,7 +87,7 @@ fn frames_carry_exactly_what_the_core_estimates() {
     let cal = calibration();
     let mut core = Estimator::<f32>::new(cal.cast()).unwrap();
     let mut zeroing = AmbientZeroing::default();
-    let mut motion = Motion::default();
+    let mut history = History::default();
     for (k, f) in frames.iter().enumerate() {
         assert_eq!(f.seq as usize, k);
         let mut r = Reading::default();
@@ -97,7 +97,7 @@ fn frames_carry_exactly_what_the_core_estimates() {
             let ambient = zeroing.ambient_kpa(core.calibration());
             core.set_ambient_kpa(&ambient);
         }
-        let e = core.step(&Settings::default(), &r, motion.update(&r));
+        let e = history.step(&core, &Settings::default(), &r);
         assert_eq!(f.contact, e.contact, "frame {k}");
         assert_eq!(f.status & 0xFFFF, u32::from(e.status.bits()), "frame {k}");
         for (a, b) in f.forces_mn.iter().zip(&e.forces_mn) {

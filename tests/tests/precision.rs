@@ -1,7 +1,7 @@
 //! Single precision on the device against the double-precision reference,
 //! over every row of every sample trial (the f32/f64 decision, issue 2).
 
-use estimator_core::{Estimate, Estimator, Reading, Real, Settings};
+use estimator_core::{Estimate, Estimator, Preload, Reading, Real, Settings};
 use otosense::table::Table;
 use system_tests::{TRIALS, sample};
 
@@ -87,8 +87,8 @@ fn single_precision_matches_the_double_reference() {
                 r64.pressures_kpa[i] = f64::from(r32.pressures_kpa[i]);
             }
             let (a, b) = (
-                e64.step(&Settings::default(), &r64, 0),
-                e32.step(&Settings::default(), &r32, 0),
+                e64.step(&Settings::default(), &r64, 0, &mut Preload::default()),
+                e32.step(&Settings::default(), &r32, 0, &mut Preload::default()),
             );
             assert_eq!(a.status.bits(), b.status.bits(), "{trial} row {r}");
             contact_flips += (a.contact ^ b.contact).count_ones();

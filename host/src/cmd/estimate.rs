@@ -13,9 +13,7 @@
 use std::{io::Write, path::Path, time::Instant};
 
 use estimator_core::{
-    AlarmLatch, Calibration, Estimator, MAX_ACTUATORS, Reading, Settings,
-    motion::Motion,
-    plausibility::{self, Plausibility},
+    AlarmLatch, Calibration, Estimator, MAX_ACTUATORS, Reading, Settings, history,
     zeroing::AmbientZeroing,
 };
 use protocol::{
@@ -388,7 +386,7 @@ impl<'a> Trial<'a> {
                             return;
                         }
                     };
-                    let next = next_lead(&lead, &block.text, plausibility::HISTORY);
+                    let next = next_lead(&lead, &block.text, history::LEAD_IN);
                     let work = Work {
                         index,
                         block,
@@ -444,7 +442,8 @@ fn estimate_chunk(
     for (line, bytes) in input::lines(&work.lead, 0) {
         cut(bytes, &mut ends);
         if let Ok(row) = parse_row(bytes, &ends, cols, header, path, line) {
-            history.lead(estimator, &row.reading);
+            // Estimated already, with the piece before: taken as the device took it.
+            history.step(estimator, settings, &row.reading);
         }
     }
     for (line, bytes) in work.block.lines() {
@@ -476,9 +475,7 @@ fn estimate_row(
     row: &Row,
     n: usize,
 ) -> (EstimateFrame, Verdict) {
-    let moving = history.motion.update(&row.reading);
-    let mut e = estimator.step(settings, &row.reading, moving);
-    e.flag(history.plausibility.check(estimator, &row.reading));
+    let e = history.step(estimator, settings, &row.reading);
     // The alarm is latched afterwards, in order.
     let frame = EstimateFrame::of_estimate(&row.reading, &e, n, row.recorded, false);
     let verdict = Verdict {
@@ -491,20 +488,8 @@ fn estimate_row(
 }
 
 /// What a row's estimate depends on of the rows before it, kept as the
-/// device keeps it: the plausibility monitor and the volumes' motion.
-#[derive(Default)]
-struct History {
-    plausibility: Plausibility<f32>,
-    motion: Motion<f32>,
-}
-
-impl History {
-    /// Takes a row of lead-in (estimated already, with the piece before).
-    fn lead(&mut self, estimator: &Estimator<f32>, reading: &Reading<f32>) {
-        self.plausibility.check(estimator, reading);
-        self.motion.update(reading);
-    }
-}
+/// device keeps it.
+type History = estimator_core::History<f32>;
 
 /// What the latch needs of one row, and where its alarm cell is.
 struct Verdict {

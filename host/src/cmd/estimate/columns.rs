@@ -4,7 +4,7 @@
 //! instead of text. Pieces of rows are estimated in parallel, each after
 //! its lead-in, and latched in order, as the file's are.
 
-use estimator_core::{Estimator, Reading, Settings, plausibility, zeroing::AmbientZeroing};
+use estimator_core::{Estimator, Reading, Settings, history, zeroing::AmbientZeroing};
 use protocol::status::Fault;
 use rayon::prelude::*;
 
@@ -172,9 +172,9 @@ impl Piece<'_> {
         status: &mut [u32],
     ) -> Result<Vec<Verdict>> {
         let mut history = History::default();
-        for r in start.saturating_sub(plausibility::HISTORY)..start {
+        for r in start.saturating_sub(history::LEAD_IN)..start {
             if let Ok(row) = read_row(self.table, self.cols, r) {
-                history.lead(self.estimator, &row.reading);
+                history.step(self.estimator, self.settings, &row.reading);
             }
         }
         let mut verdicts = Vec::with_capacity(status.len());
