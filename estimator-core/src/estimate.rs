@@ -333,6 +333,9 @@ impl<T: Real> Estimator<T> {
         let mut held = [T::zero(); MAX_ACTUATORS];
         let mut stiffness = [T::zero(); MAX_ACTUATORS];
         let mut held_bits = 0u8;
+        // Those whose force is beyond doubt a spring's: a row to learn the
+        // preloads from needs all of them.
+        let mut spring_bits = 0u8;
         // Filled in order: used only when every actuator read well.
         let mut errors: Vec<ActuatorError<T>, MAX_ACTUATORS> = Vec::new();
         let [pmin, pmax] = self.calibration.sensor_range_kpa;
@@ -391,6 +394,14 @@ impl<T: Real> Estimator<T> {
                     // Contact with its uncertainty: sure only beyond HOLD_Z
                     // deviations of the force (NaN: not sure).
                     holds = touching && above * above > hold_z2 * raw;
+                    // A membrane off the wall still reads up to about what
+                    // a free one reads, its noise floor, plus what the
+                    // lumen's residual touch leaves: learning takes a force
+                    // only where it clears that too, beyond its deviations.
+                    let clear = above - a.noise_floor_mn;
+                    if holds && clear > T::zero() && clear * clear > hold_z2 * raw {
+                        spring_bits |= bit;
+                    }
                 }
                 None => status |= Status::NO_ERROR_MODEL,
             }
@@ -432,6 +443,9 @@ impl<T: Real> Estimator<T> {
             None
         };
         let mut w_sure = w;
+        // The errors as they are, for the part of the preloads' error that
+        // persists from the rows they were learnt on (see below).
+        let persistent = learnt.is_some().then(|| errors.clone());
         if let Some(p) = &learnt {
             // `Σ_A hᵢ fᵢ + Σ_{j∉A} hⱼ pⱼ`, and `pⱼ`'s error for `fⱼ`'s (the
             // ends below then use `errors` no more).
@@ -455,6 +469,15 @@ impl<T: Real> Estimator<T> {
         let sure = self.solve(&held, &(w_sure * milli));
         let two_ends = held_bits != every && (learnt.is_none() || sure.is_none());
         let all = two_ends.then(|| self.solve(&stiffness, &w_n));
+        // An error that persists from the learning rows to now (an offset at
+        // rest, a stiffness) enters `p` and `f_A` alike and then leaves
+        // exactly the error all holding would have, `K⁻¹ H δf`; one that
+        // does not (noise) enters as the spread of the sure end counts it.
+        // The bound carries both.
+        let persistent = match (persistent, &sure) {
+            (Some(e), Some(_)) => self.solve(&stiffness, &w_n).map(|(ldlt, _)| (ldlt, e)),
+            _ => None,
+        };
         let lever = settings.lever_mm;
         let mut ends: [Option<End<T>>; 2] = [None, None];
         let end = |(ldlt, u), in_k| Some(End { ldlt, u, in_k });
@@ -484,9 +507,9 @@ impl<T: Real> Estimator<T> {
             };
             estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
             estimate.tip_mm = tip_mm(&u, lever);
-            // Every actuator surely holds, nothing flagged and the volumes
-            // still: a row to learn the preloads from.
-            if other.is_none() && held_bits == every && status.is_empty() && moving == 0 {
+            // Every actuator surely a spring, nothing flagged and the
+            // volumes still: a row to learn the preloads from.
+            if other.is_none() && spring_bits == every && status.is_empty() && moving == 0 {
                 let forces = forces_mn.get(..n).unwrap_or(&[]);
                 let k = stiffness.get(..n).unwrap_or(&[]);
                 let rows = self.geometry.rows();
@@ -496,7 +519,15 @@ impl<T: Real> Estimator<T> {
         let mut bounded = false;
         if modelled {
             for End { ldlt, u, in_k } in ends.iter().flatten() {
-                let spread = bound::spread(self.geometry.rows(), ldlt, u, errors, *in_k, lever);
+                let rows = self.geometry.rows();
+                let mut spread = bound::spread(rows, ldlt, u, errors, *in_k, lever);
+                if let Some((full, e)) = &persistent {
+                    let more = bound::spread(rows, full, u, e, every, lever);
+                    spread.deflection += more.deflection;
+                    for (a, b) in spread.tip.iter_mut().zip(more.tip) {
+                        *a += b;
+                    }
+                }
                 let d = spread.deflection.map(|x| x.root());
                 let tip = bound::tip_spread(tip_vector_mm(u, lever), spread.tip);
                 let sd = Deflection::of([d[0], d[1], d[2], d[3]]);

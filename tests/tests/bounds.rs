@@ -12,10 +12,10 @@
 //! printed here and judged by `contact_loss.rs`, and the two robots whose
 //! play lingers at rest, an offset all actuators share, are held to safety
 //! only (coverage ≥ 93 %, nothing missed) until the step counts shared
-//! offsets as shared; so are the robots (the sample among them) where an
-//! actuator's force comes near its threshold and the step's bound covers it
-//! both holding and lost ([`Expect::Uncertain`]). A robot on either list
-//! that meets every criterion fails the test, so the lists stay true.
+//! offsets as shared. A robot on that list that meets every criterion
+//! fails the test, so the list stays true. (The robots where an actuator's
+//! force comes near its threshold, the sample among them, are judged in
+//! full: the step knows each actuator's preload from the rows' history.)
 
 use estimator_core::Settings;
 use otosense::cmd::evaluate::AlarmCheck;
@@ -36,13 +36,6 @@ enum Expect {
     /// (a lingering play), which the step counts as independent until it
     /// carries shared offsets (issue 16, the step's part).
     Shared,
-    /// Safe (coverage at least 93 %, no unsafe row missed), but wider
-    /// than the criteria allow: an actuator's force comes near its contact
-    /// threshold, so the step counts it both holding and lost, and the lost
-    /// end (its preload unknown, taken as none) is wide. Knowing each
-    /// actuator's preload from the rows' history would narrow it (issue 16,
-    /// left open).
-    Uncertain,
     /// Printed only (judged elsewhere).
     Shown,
 }
@@ -92,7 +85,7 @@ fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
     let calibration = sample("calibration.toml");
     let mut judged: Vec<(String, Expect, Result<Judgement, String>)> = vec![(
         "sample".into(),
-        Expect::Uncertain,
+        Expect::Bound,
         Ok(judge_trials(
             &calibration,
             &trials,
@@ -103,7 +96,6 @@ fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
     let robots = robots().into_iter().map(|r| {
         let expect = match r.name {
             "soft play" => Expect::Shared,
-            "noisy balloon" => Expect::Uncertain,
             _ => Expect::Bound,
         };
         (r, expect)
@@ -113,7 +105,6 @@ fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
             "two levels" => Expect::Refused,
             "3x play" => Expect::Shared,
             "contact loss" => Expect::Shown,
-            "three levels" | "odd actuator" => Expect::Uncertain,
             _ => Expect::Bound,
         };
         (r, expect)
@@ -155,7 +146,7 @@ fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
             Expect::Refused => failures.push(format!("{name}: calibrated, should be refused")),
             Expect::Shown => {}
             Expect::Bound => failures.extend(criteria(name, j)),
-            Expect::Shared | Expect::Uncertain => {
+            Expect::Shared => {
                 if !(j.coverage >= 0.93 && j.alarm.unsafe_rows > 0 && j.alarm.missed == 0) {
                     failures.push(format!("{name}: not safe: {j:?}"));
                 }
