@@ -307,7 +307,9 @@ impl<T: Real> Estimator<T> {
     /// Where one is not, and the preloads `p` are known, the deflection is
     /// exact whether it still holds or not: with `A` the sure ones and the
     /// preloads balanced (`H p = 0`), `K_A u = Σ_A hᵢ fᵢ + Σ_{j∉A} hⱼ pⱼ`,
-    /// and `pⱼ`'s error takes the place of `fⱼ`'s in the bound. Where the
+    /// and the bound adds `pⱼ`'s error in place of `fⱼ`'s to the error all
+    /// holding would have (what persists from the rows `p` was learnt on
+    /// leaves exactly that; docs/interfaces.md "The estimator"). Where the
     /// preloads are not known, the robot is between two ends (`p_j` is
     /// somewhere between its force now and the force at which it let go):
     /// `u_A = K_A⁻¹ w`, `K_A` of the sure ones (its preload gone from the

@@ -7,7 +7,9 @@
 //! and `p = f − diag(k) q`: the part of the forces that the deflection does
 //! not explain (`H p = H f − K u = 0` by construction). Its first-order
 //! error is `δp = P (δf − q ∘ δk)`, `Pⱼₘ = δⱼₘ − kⱼ hⱼᵀ gₘ`, `gₘ = K⁻¹ hₘ`
-//! ([`sample`]).
+//! ([`sample`]). A row is learnt only where every force is beyond doubt a
+//! spring's (see the step): one from a membrane off the wall would teach
+//! a preload that is not there.
 //!
 //! The preload depends on the volumes, and the lumen relaxes with time, so
 //! what is kept is a bounded window: the last [`PRELOAD_SAMPLES`] such rows
