@@ -78,12 +78,14 @@ fn main() -> Result<()> {
     fs::write(out.join("calibrations.postcard"), &bytes)?;
 
     let mut cases = Vec::new();
-    let rows = trial_rows(&sample, &Estimator::new(sample_cal.cast::<f32>())?)?;
+    let device = Estimator::new(sample_cal.cast::<f32>())
+        .map_err(|e| format!("f32 sample calibration refused: {e}"))?;
+    let rows = trial_rows(&sample, &device)?;
     // Vector 0 is the typical reading the instruction count reports: the
     // middle of trans_1, every actuator inflated and the robot deflected.
     let typical = rows
         .iter()
-        .find(|(label, _)| label == "trans_1 row 1002")
+        .find(|(label, _, _)| label == "trans_1 row 1002")
         .cloned()
         .ok_or("trans_1 has no row 1002")?;
     cases.push(Case::new(0, None, typical.0.clone(), typical.1).with(typical.2.clone()));
@@ -523,7 +525,8 @@ fn contact_loss_cases(typical: &Reading<f32>, calibration: &Calibration<f64>) ->
     let mut moving = case("lost 4, moving", free(&[3], &|_| 0.0));
     moving.moving = ALL_MOVING;
     // The typical reading held long enough for its preloads to be learnt.
-    let device = Estimator::new(calibration.cast::<f32>())?;
+    let device = Estimator::new(calibration.cast::<f32>())
+        .map_err(|e| format!("f32 sample calibration refused: {e}"))?;
     let mut history = History::default();
     for _ in 0..2 * estimator_core::motion::MOVED_READINGS {
         history.step(&device, &Settings::default(), typical);

@@ -1,7 +1,7 @@
 //! Single precision on the device against the double-precision reference,
 //! over every row of every sample trial (the f32/f64 decision, issue 2).
 
-use estimator_core::{Estimate, Estimator, Preload, Reading, Real, Settings};
+use estimator_core::{Estimate, Estimator, History, Reading, Real, Settings};
 use otosense::table::Table;
 use system_tests::{TRIALS, sample};
 
@@ -74,6 +74,8 @@ fn single_precision_matches_the_double_reference() {
         let p: Vec<usize> = (1..=6)
             .map(|i| t.header.require(&format!("p{i}_kpa")).unwrap())
             .collect();
+        // Each precision keeps its own history, as the device and the host would.
+        let (mut h64, mut h32) = (History::default(), History::default());
         for r in 0..t.len() {
             let mut r64 = Reading::<f64>::default();
             let mut r32 = Reading::<f32>::default();
@@ -87,8 +89,8 @@ fn single_precision_matches_the_double_reference() {
                 r64.pressures_kpa[i] = f64::from(r32.pressures_kpa[i]);
             }
             let (a, b) = (
-                e64.step(&Settings::default(), &r64, 0, &mut Preload::default()),
-                e32.step(&Settings::default(), &r32, 0, &mut Preload::default()),
+                h64.step(&e64, &Settings::default(), &r64),
+                h32.step(&e32, &Settings::default(), &r32),
             );
             assert_eq!(a.status.bits(), b.status.bits(), "{trial} row {r}");
             contact_flips += (a.contact ^ b.contact).count_ones();
