@@ -260,13 +260,13 @@ fn vector_trials() -> Result<Vec<&'static str>> {
     Ok(moved.chain([contact, DRIFT_TRIAL]).collect())
 }
 
+/// A trial row's label, its reading, and the preloads learnt before it.
+type TrialRow = (std::string::String, Reading<f32>, Preload<f32>);
+
 /// Evenly spaced rows of each trial, as the host parses them (f64, then f32),
 /// each with the preloads learnt by the rows before it (the whole trial
 /// stepped through `estimator` as the device steps it).
-fn trial_rows(
-    sample: &Path,
-    estimator: &Estimator<f32>,
-) -> Result<Vec<(std::string::String, Reading<f32>, Preload<f32>)>> {
+fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>> {
     let mut rows = Vec::new();
     for name in vector_trials()? {
         let path = sample.join(format!("{name}.csv.gz"));
@@ -289,7 +289,8 @@ fn trial_rows(
         }
         let body: Vec<&str> = lines.collect();
         let stride = (body.len() / ROWS_PER_TRIAL).max(1);
-        let picked = |i: usize| i == 1000 || (i % stride == 0 && i / stride < ROWS_PER_TRIAL);
+        let picked =
+            |i: usize| i == 1000 || (i.is_multiple_of(stride) && i / stride < ROWS_PER_TRIAL);
         let mut history = History::default();
         for (index, line) in body.iter().enumerate() {
             let cells: Vec<&str> = line.split(',').collect();
