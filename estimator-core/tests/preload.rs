@@ -5,7 +5,7 @@
 mod common;
 
 use common::{paper_calibration, reading_for};
-use estimator_core::{Estimate, Estimator, History, Settings, Status};
+use estimator_core::{Estimate, Estimator, History, Settings, Status, preload::PRELOAD_ROWS};
 use nalgebra::Vector4;
 
 const VOLUME_UL: f64 = 500.0;
@@ -158,4 +158,55 @@ fn a_volume_that_moves_forgets_the_preloads() {
         "{:?}",
         e.deflection
     );
+}
+
+#[test]
+fn a_preload_not_confirmed_for_preload_rows_readings_is_forgotten() {
+    let est = estimator();
+    let p = preloads(&est);
+    let truth = Vector4::new(0.0, 1.0, 0.0, 0.0);
+    let reading = reading_for(&est, VOLUME_UL, &forces(&est, &p, &truth, Some((3, 0.0))));
+    let mut history = learnt(&est, &p);
+    for row in 1..=PRELOAD_ROWS {
+        let e = history.step(&est, &Settings::default(), &reading);
+        let error = (deflection(&e) - truth).abs().max();
+        assert!(
+            error < 1e-9,
+            "row {row} after the last learnt: off by {error}"
+        );
+    }
+    let e = history.step(&est, &Settings::default(), &reading);
+    assert!(history.preload().learnt().is_none());
+    assert!(
+        (deflection(&e) - truth).abs().max() > 0.05,
+        "{:?}",
+        e.deflection
+    );
+}
+
+#[test]
+fn no_preload_is_learnt_from_a_force_within_its_noise_floor_of_the_threshold() {
+    let est = estimator();
+    let p = preloads(&est);
+    // Actuator 4 presses 35 mN: in contact (threshold 20 mN), but a
+    // membrane off the wall can read that much (noise floor 20 mN).
+    let mut f = forces(&est, &p, &Vector4::zeros(), None);
+    f[3] = 35.0;
+    let reading = reading_for(&est, VOLUME_UL, &f);
+    let mut history = History::default();
+    for _ in 0..300 {
+        let e = history.step(&est, &Settings::default(), &reading);
+        assert_eq!(e.contact, 0b11_1111);
+    }
+    assert!(history.preload().learnt().is_none());
+    // The same with it at its preload: learnt.
+    let mut history = History::default();
+    let reading = reading_for(&est, VOLUME_UL, &forces(&est, &p, &Vector4::zeros(), None));
+    for _ in 0..300 {
+        history.step(&est, &Settings::default(), &reading);
+    }
+    let learnt = history.preload().learnt().unwrap();
+    for (a, b) in learnt.preload_mn.iter().zip(&p) {
+        assert!((a - b).abs() < 1e-9, "{a} against {b}");
+    }
 }
