@@ -93,8 +93,10 @@ pub fn fixed_value(x: f64, decimals: u32) -> f64 {
 }
 
 /// Appends `x` with `decimals` places; nothing (an empty cell) if not finite.
-/// Rounds half away from zero through integers: one `itoa` per cell, and
-/// no library call for the rounding, on the hottest path of `estimate`.
+/// Rounds half away from zero through integers: one `itoa` per cell and no
+/// library call for the rounding, on the hottest path of `estimate`. The
+/// cell is grown to its length once and its digits put in place, where
+/// appending its pieces cost a `memcpy` call each.
 pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     let (negative, magnitude) = match rounded(x, decimals) {
         Fixed::Empty => return,
@@ -107,25 +109,43 @@ pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
             magnitude,
         } => (negative, magnitude),
     };
-    if negative {
-        out.push(b'-');
-    }
     let mut buf = itoa::Buffer::new();
     let digits = buf.format(magnitude).as_bytes();
     let d = decimals as usize;
-    if d == 0 {
-        out.extend_from_slice(digits);
-        return;
-    }
     // At least one digit before the point.
-    let pad = (d + 1).saturating_sub(digits.len());
-    let padded = std::iter::repeat_n(b'0', pad).chain(digits.iter().copied());
-    let total = pad + digits.len();
-    for (i, b) in padded.enumerate() {
-        if i == total - d {
-            out.push(b'.');
+    let whole = digits.len().saturating_sub(d).max(1);
+    let len = usize::from(negative) + whole + if d > 0 { d + 1 } else { 0 };
+    let start = out.len();
+    out.resize(start + len, b'0');
+    lay_out(
+        out.get_mut(start..).unwrap_or_default(),
+        negative,
+        digits,
+        d,
+    );
+}
+
+/// Writes a fixed-decimal cell into `cell`, its exact length and filled
+/// with `0`s: the sign, `digits` with the point `d` places from the right,
+/// the zeros before them left as they are.
+fn lay_out(cell: &mut [u8], negative: bool, digits: &[u8], d: usize) {
+    let mut from_right = digits.iter().rev();
+    let mut slots = cell.iter_mut().rev();
+    for slot in slots.by_ref().take(d) {
+        if let Some(&digit) = from_right.next() {
+            *slot = digit;
         }
-        out.push(b);
+    }
+    if d > 0
+        && let Some(point) = slots.next()
+    {
+        *point = b'.';
+    }
+    for (slot, &digit) in slots.by_ref().zip(from_right) {
+        *slot = digit;
+    }
+    if negative && let Some(sign) = cell.first_mut() {
+        *sign = b'-';
     }
 }
 

@@ -1,5 +1,6 @@
 //! `cargo xtask bench`: the whole speed story in one table. The host step
-//! and `otosense estimate` by criterion, the numpy + pandas peer on the same
+//! and `otosense estimate` by criterion, the whole `otosense estimate`
+//! process on a trial with its reference columns, the numpy + pandas peer on the same
 //! generated trial (checked against otosense's output, so that the ratio
 //! compares equal work), the M7 instruction counts from the QEMU run, and
 //! the firmware's flash and RAM, with the machine it ran on.
@@ -17,6 +18,7 @@ use crate::{
     firmware::{self, Firmware},
     m7::{self, Report, Variant},
     prereq,
+    whole_process::{self, Whole},
     workspace::Workspace,
 };
 
@@ -33,6 +35,7 @@ pub fn run(ws: &Workspace) -> Result<bool> {
     let f64_ns = mean_ns(&criterion.join("step/f64"))?;
     let estimate = criterion.join("estimate/csv_1m_rows");
     let rows_per_s = elements(&estimate)? / (mean_ns(&estimate)? * 1e-9);
+    let whole = whole_process::measure(ws, &dir);
     let peer = numpy_peer(ws, &dir);
     let device = device(ws);
 
@@ -45,6 +48,7 @@ pub fn run(ws: &Workspace) -> Result<bool> {
         "otosense estimate --zero off, 1,000,000-row CSV in and out, criterion (target ≥ 1 M rows/s):"
     );
     println!("  {:>8.3} M rows/s", rows_per_s / 1e6);
+    print_whole(&whole);
     match peer {
         Ok(peer) => {
             println!("numpy + pandas peer, same file, read + estimate + write:");
@@ -62,6 +66,25 @@ pub fn run(ws: &Workspace) -> Result<bool> {
         Err(e) => println!("Cortex-M7 under QEMU: not run: {e:#}"),
     }
     Ok(true)
+}
+
+fn print_whole(whole: &Result<Whole>) {
+    match whole {
+        Ok(w) => {
+            println!(
+                "otosense estimate, the whole process (release binary, default settings), 1,000,000-row {}-column trial with its reference columns (target ≥ 1 M rows/s):",
+                w.columns
+            );
+            println!(
+                "  {:>8.3} M rows/s   best of {} runs: {:.3} s; load average {} before",
+                w.rows_per_s / 1e6,
+                whole_process::RUNS,
+                w.best_s,
+                w.load
+            );
+        }
+        Err(e) => println!("otosense estimate, the whole process: not run: {e:#}"),
+    }
 }
 
 /// Criterion's mean time per iteration (ns) of the benchmark in `dir`.

@@ -19,6 +19,7 @@ mod m7;
 mod prereq;
 mod proof;
 mod soak;
+mod whole_process;
 mod workspace;
 
 use std::process::ExitCode;

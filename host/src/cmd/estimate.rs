@@ -91,10 +91,28 @@ impl Columns {
 /// end). Trial files are plain numbers (docs/interfaces.md "Files": no units, nothing
 /// to quote), so cutting at commas is exact and several times cheaper than
 /// a general CSV reader; a quoted cell reads as a malformed number and is
-/// reported as one.
+/// reported as one. Commas are found eight bytes at a time: cells are a few
+/// bytes long, too short for a search call per cell to pay.
 fn cut(line: &[u8], ends: &mut Vec<usize>) {
+    const COMMAS: u64 = u64::from_ne_bytes([b','; 8]);
+    const LOW7: u64 = u64::from_ne_bytes([0x7f; 8]);
     ends.clear();
-    ends.extend(memchr::memchr_iter(b',', line));
+    let mut words = line.chunks_exact(8);
+    for (k, word) in (&mut words).enumerate() {
+        let mut bytes = [0; 8];
+        bytes.copy_from_slice(word);
+        // Zero where a comma is; then the high bit of each zero byte, exactly
+        // (no carry crosses a byte, unlike the classic has-zero trick).
+        let t = u64::from_le_bytes(bytes) ^ COMMAS;
+        let mut found = !(((t & LOW7) + LOW7) | t | LOW7);
+        while found != 0 {
+            ends.push(8 * k + found.trailing_zeros() as usize / 8);
+            found &= found - 1;
+        }
+    }
+    let tail = line.len() - words.remainder().len();
+    let rest = words.remainder().iter().enumerate();
+    ends.extend(rest.filter(|&(_, &b)| b == b',').map(|(i, _)| tail + i));
     ends.push(line.len());
 }
 
@@ -176,9 +194,13 @@ fn recorded_faults(text: &[u8], path: &Path, line: Option<u64>, field: usize) ->
     Ok(Fault::from_bits_retain(word & !estimator))
 }
 
-/// Bytes of a trial estimated as one piece: some 4,500 rows, enough that
-/// the lead-in each piece replays is about 2 % of it.
+/// Bytes of a trial estimated as one piece at least: some 4,500 rows of a
+/// trial with its reference columns.
 const BLOCK_BYTES: usize = 1 << 20;
+/// A piece is at least this many times its lead-in (which it estimates
+/// again), so that the lead-in stays a small share of the work whatever
+/// [`plausibility::HISTORY`] and the row's width.
+const LEAD_SHARE: usize = 16;
 /// Bytes of the leading zero-volume rows kept while ambient is taken from
 /// them, to be estimated without reading them again; past this the file is
 /// opened a second time instead.
@@ -186,7 +208,7 @@ const MAX_HELD_BYTES: usize = 8 << 20;
 
 /// Pieces read, being estimated or waiting to be written at once: enough to
 /// keep every thread busy, few enough that memory stays a few tens of MB
-/// (each piece is about 4 times [`BLOCK_BYTES`] with its estimates).
+/// (each piece is about twice its text with its estimates).
 fn in_flight() -> usize {
     (2 * rayon::current_num_threads()).clamp(4, 16)
 }
@@ -371,18 +393,20 @@ impl<'a> Trial<'a> {
             });
             let reader_done = done_tx.clone();
             scope.spawn(move || {
-                let blocks = held
-                    .into_iter()
-                    .map(Ok)
-                    .chain(std::iter::from_fn(|| input.block(BLOCK_BYTES).transpose()));
+                let mut held = held.into_iter();
                 let mut lead = Vec::new();
-                for (index, block) in blocks.enumerate() {
-                    if credit_rx.recv().is_err() {
-                        // The writer stopped at an error.
+                for index in 0.. {
+                    let block = match held.next() {
+                        Some(block) => Ok(Some(block)),
+                        None => input.block(BLOCK_BYTES.max(LEAD_SHARE * lead.len())),
+                    };
+                    if matches!(block, Ok(None)) || credit_rx.recv().is_err() {
+                        // The end, or the writer stopped at an error.
                         return;
                     }
                     let block = match block {
-                        Ok(block) => block,
+                        Ok(Some(block)) => block,
+                        Ok(None) => return,
                         Err(e) => {
                             let _ = reader_done.send((index, Err(e)));
                             return;
@@ -636,6 +660,37 @@ fn next_lead(lead: &[u8], text: &[u8], n: usize) -> Vec<u8> {
                 .nth(n)
                 .map_or(0, |i| i + 1);
             all.split_off(start)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cut_finds_every_comma_at_every_offset() {
+        // A `-` after a comma, bytes with the high bit set, and commas in
+        // every position of an eight-byte word and of the tail after it.
+        let pattern: &[u8] = b",-1.5,,\xac\xff,0,\x2d,x,,";
+        for start in 0..pattern.len() {
+            for len in 0..=pattern.len() * 2 - start {
+                let line: Vec<u8> = pattern
+                    .iter()
+                    .cycle()
+                    .skip(start)
+                    .take(len)
+                    .copied()
+                    .collect();
+                let mut ends = vec![99];
+                cut(&line, &mut ends);
+                let commas = line.iter().enumerate().filter(|&(_, &b)| b == b',');
+                let expected: Vec<usize> = commas
+                    .map(|(i, _)| i)
+                    .chain(std::iter::once(line.len()))
+                    .collect();
+                assert_eq!(ends, expected, "{:?}", String::from_utf8_lossy(&line));
+            }
         }
     }
 }
