@@ -95,9 +95,12 @@ pub fn fixed_value(x: f64, decimals: u32) -> f64 {
 /// Appends `x` with `decimals` places; nothing (an empty cell) if not finite.
 /// Rounds half away from zero through integers: one `itoa` per cell and no
 /// library call for the rounding, on the hottest path of `estimate`. The
-/// cell is grown to its length once and its digits put in place, where
-/// appending its pieces cost a `memcpy` call each.
+/// cell is grown to its length at once by a fixed-size copy of zeros and
+/// its digits put in place, where appending its pieces cost a call each.
 pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
+    /// More zeros than any cell of a quantity's decimals (sign, 16 digits,
+    /// point, 5 places) needs.
+    const ZEROS: [u8; 32] = [b'0'; 32];
     let (negative, magnitude) = match rounded(x, decimals) {
         Fixed::Empty => return,
         Fixed::Plain(x) => {
@@ -116,7 +119,12 @@ pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     let whole = digits.len().saturating_sub(d).max(1);
     let len = usize::from(negative) + whole + if d > 0 { d + 1 } else { 0 };
     let start = out.len();
-    out.resize(start + len, b'0');
+    if len <= ZEROS.len() {
+        out.extend_from_slice(&ZEROS);
+        out.truncate(start + len);
+    } else {
+        out.resize(start + len, b'0');
+    }
     lay_out(
         out.get_mut(start..).unwrap_or_default(),
         negative,
@@ -125,8 +133,8 @@ pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
     );
 }
 
-/// Writes a fixed-decimal cell into `cell`, its exact length and filled
-/// with `0`s: the sign, `digits` with the point `d` places from the right,
+/// Writes a fixed-decimal cell into `cell`, of its exact length and all
+/// `0`s: the sign, and `digits` with the point `d` places from the right,
 /// the zeros before them left as they are.
 fn lay_out(cell: &mut [u8], negative: bool, digits: &[u8], d: usize) {
     let mut from_right = digits.iter().rev();
@@ -279,6 +287,22 @@ mod tests {
         }
         assert!(fixed_value(f64::NAN, 3).is_nan());
         assert_eq!(fixed_value(1e300, 3), 1e300);
+    }
+
+    #[test]
+    fn a_fixed_cell_is_its_value_printed_to_its_places() {
+        // Magnitudes from 1e-7 to 1e9, both signs, every digit count (larger
+        // ones, past the integer rounding, are written as Rust prints them).
+        let mut x = 1e-7f64;
+        while x < 1e9 {
+            for signed in [x, -x] {
+                for d in 0..=6 {
+                    let expected = format!("{:.*}", d as usize, fixed_value(signed, d));
+                    assert_eq!(fixed(signed, d), expected, "{signed} to {d} places");
+                }
+            }
+            x *= 1.37;
+        }
     }
 
     #[test]
