@@ -93,9 +93,14 @@ pub fn fixed_value(x: f64, decimals: u32) -> f64 {
 }
 
 /// Appends `x` with `decimals` places; nothing (an empty cell) if not finite.
-/// Rounds half away from zero through integers: one `itoa` per cell, and
-/// no library call for the rounding, on the hottest path of `estimate`.
+/// Rounds half away from zero through integers: one `itoa` per cell and no
+/// library call for the rounding, on the hottest path of `estimate`. The
+/// cell is grown to its length at once by a fixed-size copy of zeros and
+/// its digits put in place, where appending its pieces cost a call each.
 pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
+    /// More zeros than any cell of a quantity's decimals (sign, 16 digits,
+    /// point, 5 places) needs.
+    const ZEROS: [u8; 32] = [b'0'; 32];
     let (negative, magnitude) = match rounded(x, decimals) {
         Fixed::Empty => return,
         Fixed::Plain(x) => {
@@ -107,25 +112,48 @@ pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
             magnitude,
         } => (negative, magnitude),
     };
-    if negative {
-        out.push(b'-');
-    }
     let mut buf = itoa::Buffer::new();
     let digits = buf.format(magnitude).as_bytes();
     let d = decimals as usize;
-    if d == 0 {
-        out.extend_from_slice(digits);
-        return;
-    }
     // At least one digit before the point.
-    let pad = (d + 1).saturating_sub(digits.len());
-    let padded = std::iter::repeat_n(b'0', pad).chain(digits.iter().copied());
-    let total = pad + digits.len();
-    for (i, b) in padded.enumerate() {
-        if i == total - d {
-            out.push(b'.');
+    let whole = digits.len().saturating_sub(d).max(1);
+    let len = usize::from(negative) + whole + if d > 0 { d + 1 } else { 0 };
+    let start = out.len();
+    if len <= ZEROS.len() {
+        out.extend_from_slice(&ZEROS);
+        out.truncate(start + len);
+    } else {
+        out.resize(start + len, b'0');
+    }
+    lay_out(
+        out.get_mut(start..).unwrap_or_default(),
+        negative,
+        digits,
+        d,
+    );
+}
+
+/// Writes a fixed-decimal cell into `cell`, of its exact length and all
+/// `0`s: the sign, and `digits` with the point `d` places from the right,
+/// the zeros before them left as they are.
+fn lay_out(cell: &mut [u8], negative: bool, digits: &[u8], d: usize) {
+    let mut from_right = digits.iter().rev();
+    let mut slots = cell.iter_mut().rev();
+    for slot in slots.by_ref().take(d) {
+        if let Some(&digit) = from_right.next() {
+            *slot = digit;
         }
-        out.push(b);
+    }
+    if d > 0
+        && let Some(point) = slots.next()
+    {
+        *point = b'.';
+    }
+    for (slot, &digit) in slots.by_ref().zip(from_right) {
+        *slot = digit;
+    }
+    if negative && let Some(sign) = cell.first_mut() {
+        *sign = b'-';
     }
 }
 
@@ -259,6 +287,22 @@ mod tests {
         }
         assert!(fixed_value(f64::NAN, 3).is_nan());
         assert_eq!(fixed_value(1e300, 3), 1e300);
+    }
+
+    #[test]
+    fn a_fixed_cell_is_its_value_printed_to_its_places() {
+        // Magnitudes from 1e-7 to 1e9, both signs, every digit count (larger
+        // ones, past the integer rounding, are written as Rust prints them).
+        let mut x = 1e-7f64;
+        while x < 1e9 {
+            for signed in [x, -x] {
+                for d in 0..=6 {
+                    let expected = format!("{:.*}", d as usize, fixed_value(signed, d));
+                    assert_eq!(fixed(signed, d), expected, "{signed} to {d} places");
+                }
+            }
+            x *= 1.37;
+        }
     }
 
     #[test]
