@@ -3,8 +3,8 @@
 # with pinned maturin, numpy, pandas, pytest, tqdm and matplotlib, made
 # once; the extension built once, in release, with the hidden test hook
 # (feature test-hooks) and installed into it; then pytest, comparing with
-# the command line at $OTOSENSE_CLI (default: the debug build, built here
-# if missing). Needs python3 with venv and ensurepip (Debian:
+# the command line at $OTOSENSE_CLI (default: the debug build, brought up
+# to date here). Needs python3 with venv and ensurepip (Debian:
 # python3-venv); .ci/run installs them.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -20,6 +20,10 @@ rm -rf "$wheels"
 "$venv/bin/maturin" build --quiet --release --manifest-path python/Cargo.toml \
     --features test-hooks --interpreter "$venv/bin/python" --out "$wheels"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps "$wheels"/otosense-*.whl
-export OTOSENSE_CLI=${OTOSENSE_CLI:-$target/debug/otosense}
-[ -x "$OTOSENSE_CLI" ] || cargo build -q -p host --bin otosense
+# Built every time (a no-op when fresh): a stale binary would compare the
+# package with old code.
+if [ -z "${OTOSENSE_CLI:-}" ]; then
+    cargo build -q -p host --bin otosense
+    export OTOSENSE_CLI=$target/debug/otosense
+fi
 "$venv/bin/python" -m pytest -q -p no:cacheprovider python/tests "${@:2}"

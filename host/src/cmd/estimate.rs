@@ -197,7 +197,7 @@ fn recorded_faults(text: &[u8], path: &Path, line: Option<u64>, field: usize) ->
 const BLOCK_BYTES: usize = 1 << 20;
 /// A piece is at least this many times its lead-in (which it estimates
 /// again), so that the lead-in stays a small share of the work whatever
-/// [`plausibility::HISTORY`] and the row's width. With a 2,200-row lead-in
+/// [`history::LEAD_IN`] and the row's width. With a 2,200-row lead-in
 /// through the whole step, 8 kept a 27-column trial to 0.96 s (1 MiB
 /// pieces: 1.27 s); 16 cost more in fresh memory (110 MB) than it saved.
 const LEAD_SHARE: usize = 8;
