@@ -3,7 +3,7 @@
 //! estimator for the rig, which then steps any reading without panicking.
 #![no_main]
 
-use estimator_core::{Calibration, MAX_ACTUATORS, Reading, Settings};
+use estimator_core::{Calibration, History, MAX_ACTUATORS, Reading, Settings};
 use firmware::device::load_calibration;
 use libfuzzer_sys::fuzz_target;
 
@@ -33,13 +33,15 @@ fuzz_target!(|data: &[u8]| {
             pressures_kpa: [140.0; MAX_ACTUATORS],
         },
     ];
+    // As the device steps: with its history (motion, plausibility, preloads).
+    let mut history = History::default();
     for reading in &readings {
-        let e = estimator.step(&settings, reading, 0);
+        let e = history.step(&estimator, &settings, reading);
         assert!(
             e.tip_mm.is_finite() || e.alarm,
             "an unknown tip raises the alarm"
         );
     }
     estimator.set_ambient_kpa(&[101.0; MAX_ACTUATORS]);
-    let _ = estimator.step(&settings, &readings[2], 0);
+    let _ = history.step(&estimator, &settings, &readings[2]);
 });
