@@ -396,17 +396,19 @@ impl<'a> Trial<'a> {
                 let mut held = held.into_iter();
                 let mut lead = Vec::new();
                 for index in 0.. {
-                    let block = match held.next() {
-                        Some(block) => Ok(Some(block)),
-                        None => input.block(BLOCK_BYTES.max(LEAD_SHARE * lead.len())),
+                    let next_block = match held.next() {
+                        Some(block) => Some(Ok(block)),
+                        None => input
+                            .block(BLOCK_BYTES.max(LEAD_SHARE * lead.len()))
+                            .transpose(),
                     };
-                    if matches!(block, Ok(None)) || credit_rx.recv().is_err() {
-                        // The end, or the writer stopped at an error.
+                    // The end, or the writer stopped at an error.
+                    let Some(block) = next_block else { return };
+                    if credit_rx.recv().is_err() {
                         return;
                     }
                     let block = match block {
-                        Ok(Some(block)) => block,
-                        Ok(None) => return,
+                        Ok(block) => block,
                         Err(e) => {
                             let _ = reader_done.send((index, Err(e)));
                             return;
