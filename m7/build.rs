@@ -100,7 +100,7 @@ fn main() -> Result<()> {
         cases.push(case);
     }
     cases.extend(edge_cases(&typical.1, &soft)?);
-    cases.extend(contact_loss_cases(&typical.1, &sample_cal)?);
+    cases.extend(contact_loss_cases(&typical.1, &sample_cal, &device)?);
 
     let mut bytes = Vec::new();
     for (seq, case) in cases.iter().enumerate() {
@@ -504,8 +504,13 @@ fn edge_cases(typical: &Reading<f32>, soft: &Calibration<f64>) -> Result<Vec<Cas
 /// Actuators that lose the lumen, on the typical reading: one reading its
 /// free-inflation pressure (at the threshold's edge: counted both ways),
 /// one well below it (surely free), one at its noise floor (uncertain),
-/// and a whole ring free (the other cannot hold the robot's tilt).
-fn contact_loss_cases(typical: &Reading<f32>, calibration: &Calibration<f64>) -> Result<Vec<Case>> {
+/// and a whole ring free (the other cannot hold the robot's tilt); `device`
+/// is `calibration` as the device runs it.
+fn contact_loss_cases(
+    typical: &Reading<f32>,
+    calibration: &Calibration<f64>,
+    device: &Estimator<f32>,
+) -> Result<Vec<Case>> {
     // The pressure at which actuator `i`'s force is `f_mn`.
     let at = |r: &Reading<f32>, i: usize, f_mn: f64| {
         let a = &calibration.actuators[i];
@@ -526,11 +531,9 @@ fn contact_loss_cases(typical: &Reading<f32>, calibration: &Calibration<f64>) ->
     let mut moving = case("lost 4, moving", free(&[3], &|_| 0.0));
     moving.moving = ALL_MOVING;
     // The typical reading held long enough for its preloads to be learnt.
-    let device = Estimator::new(calibration.cast::<f32>())
-        .map_err(|e| format!("f32 sample calibration refused: {e}"))?;
     let mut history = History::default();
     for _ in 0..2 * estimator_core::motion::MOVED_READINGS {
-        history.step(&device, &Settings::default(), typical);
+        history.step(device, &Settings::default(), typical);
     }
     let learnt = history.preload().clone();
     if learnt.learnt().is_none() {
