@@ -37,15 +37,11 @@ fn bench<T: Real>(c: &mut Criterion, name: &str, calibration: Calibration<T>) {
     // The full path: every actuator in contact, K solved, no flag.
     assert_eq!(u32::from(e.contact), (1 << 6) - 1);
     assert!(e.status.is_empty() && e.tip_mm.is_finite());
+    // One window across the calls, as the device keeps it: each call ticks
+    // it and learns this row (a fresh window per call would time its making).
+    let mut preload = Preload::default();
     c.benchmark_group("step").bench_function(name, |b| {
-        b.iter(|| {
-            estimator.step(
-                black_box(&settings),
-                black_box(&reading),
-                0,
-                &mut Preload::default(),
-            )
-        })
+        b.iter(|| estimator.step(black_box(&settings), black_box(&reading), 0, &mut preload))
     });
 }
 
