@@ -4,20 +4,23 @@
 //! Per actuator `i` the force has a variance `σfᵢ²` (noise, `P_int`'s
 //! offset at rest, `a`, the force fit's residual; see [`force_variance`])
 //! and the stiffness a variance `σkᵢ²`. With `u = K⁻¹ H f` and
-//! `K = H diag(k) Hᵀ`, `δu = K⁻¹ H (δf − δk ∘ q)`, `q = Hᵀ u`; the
-//! actuators' errors are independent (each has its own sensor and its own
-//! fits), so
+//! `K = H diag(k) Hᵀ`, `δu = K⁻¹ H (δf − δk ∘ q)`, `q = Hᵀ u`. Each
+//! actuator has its own sensor and its own fits, so most of its error is
+//! its own; but a membrane's lingering inflating branch is an offset at
+//! rest that every actuator last inflated shows with the same sign: of
+//! `σfᵢ²` a part `cᵢ²` is one shared offset (`cᵢ` signed alike, mN; see
+//! [`ActuatorError::shared_mn`]), the rest independent. So
 //!
 //! ```text
-//! Σu = Σᵢ sᵢ gᵢ gᵢᵀ,   gᵢ = K⁻¹ hᵢ,   sᵢ = σfᵢ² + qᵢ² σkᵢ²
+//! Σu = Σᵢ sᵢ gᵢ gᵢᵀ + v vᵀ,   gᵢ = K⁻¹ hᵢ,   sᵢ = σfᵢ² − cᵢ² + qᵢ² σkᵢ²,
+//! v = Σᵢ cᵢ gᵢ
 //! ```
 //!
-//! An offset at rest that every actuator shares (a hysteresis that stays
-//! after inflating) largely cancels in `H f` on a symmetric robot, which
-//! this counts as independent: on such a robot the bound is wider than
-//! need be, never narrower.
+//! On a symmetric robot the shared offset largely cancels in `H f`, which
+//! `v` carries and independent terms would not (they would widen the bound
+//! by what cancels).
 //!
-//! and the tip vector `t = T u` has `Σt = T Σu Tᵀ`. The bound on `|t|` at
+//! The tip vector `t = T u` has `Σt = T Σu Tᵀ`. The bound on `|t|` at
 //! `z` standard deviations (see [`tip_bound`]) spreads the error along `t`
 //! (one-sided) and across it (which can only lengthen `t`).
 
@@ -61,16 +64,29 @@ pub struct ActuatorError<T: Real> {
     pub force_mn2: T,
     /// Variance of its stiffness ((N/mm)²).
     pub stiffness: T,
+    /// The part of its force's deviation that is an offset shared with the
+    /// other actuators, with the same sign (mN; `shared_mn² ≤ force_mn2`).
+    pub shared_mn: T,
+}
+
+impl<T: Real> ActuatorError<T> {
+    /// The variance of its force's own part (mN²), never below 0.
+    #[inline]
+    fn own_mn2(&self) -> T {
+        let own = self.force_mn2 - self.shared_mn * self.shared_mn;
+        if own > T::zero() { own } else { T::zero() }
+    }
 }
 
 /// Variances of `w = H f`: `[fx mN², fy mN², tx (mN·mm)², ty (mN·mm)²]`.
 #[inline]
 pub fn wrench_variance<T: Real>(rows: &[Vector4<T>], errors: &[ActuatorError<T>]) -> Vector4<T> {
-    let mut v = Vector4::zeros();
+    let (mut v, mut shared) = (Vector4::zeros(), Vector4::zeros());
     for (h, e) in rows.iter().zip(errors) {
-        v += h.component_mul(h) * e.force_mn2;
+        v += h.component_mul(h) * e.own_mn2();
+        shared += h * e.shared_mn;
     }
-    v
+    v + shared.component_mul(&shared)
 }
 
 /// Variances carried from the actuators to the deflection and the tip.
@@ -94,12 +110,14 @@ pub fn spread<T: Real>(
     in_k: u8,
     lever_mm: T,
 ) -> Spread<T> {
-    let micro = T::of(1e-6);
+    let (milli, micro) = (T::of(1e-3), T::of(1e-6));
     let mut deflection = Vector4::zeros();
     let mut tip = [T::zero(); 3];
+    // The shared offset's deflection, `v = Σᵢ cᵢ gᵢ` (N in, mm and rad out).
+    let mut shared = Vector4::zeros();
     for (i, (h, e)) in rows.iter().zip(errors).enumerate() {
         // N²: the force's own error and the stiffness's through δK u.
-        let mut s = e.force_mn2 * micro;
+        let mut s = e.own_mn2() * micro;
         if in_k & (1 << i) != 0 {
             let q = h.dot(u);
             s += e.stiffness * q * q;
@@ -110,7 +128,17 @@ pub fn spread<T: Real>(
         tip[0] += s * tx * tx;
         tip[1] += s * tx * ty;
         tip[2] += s * ty * ty;
+        shared += g * (e.shared_mn * milli);
     }
+    // The shared offset, one rank-one term: `v vᵀ`, and `T v (T v)ᵀ`.
+    deflection += shared.component_mul(&shared);
+    let (tx, ty) = (
+        shared[0] + lever_mm * shared[3],
+        shared[1] - lever_mm * shared[2],
+    );
+    tip[0] += tx * tx;
+    tip[1] += tx * ty;
+    tip[2] += ty * ty;
     Spread { deflection, tip }
 }
 

@@ -15,8 +15,8 @@ use crate::Real;
 /// thinned to this many by `calibrate`).
 pub const MAX_ERROR_LEVELS: usize = 6;
 
-/// The errors measured at one loading level. Every value is a standard
-/// deviation except `p_int_residual_kpa`, a measured offset.
+/// The errors measured at one loading level, each a standard deviation
+/// (`p_int_residual_kpa` is signed in older files: only its size counts).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(bound = "T: Real")]
 pub struct ErrorLevel<T: Real> {
@@ -24,10 +24,10 @@ pub struct ErrorLevel<T: Real> {
     pub volume_ul: T,
     /// White pressure-sensor noise (kPa), from the level's second differences.
     pub pressure_noise_kpa: T,
-    /// `P_int` at rest minus the fitted curve (kPa): the loading fit's
-    /// intercept over `a`, so the curve's misfit and whatever hysteresis
-    /// remains once the volume stands still. An offset, not noise; the
-    /// step counts it as a deviation of the pressure at rest.
+    /// The size of `P_int`'s error at rest that is the actuator's own
+    /// (kPa): the loading's offset at rest beyond `shared_offset_kpa`, and
+    /// the curve's misfit between levels. Independent of the other
+    /// actuators' in the bounds.
     pub p_int_residual_kpa: T,
     /// Half the gap between inflating and deflating free-inflation pressure
     /// near this volume (kPa): how far `P_int` reads off while the volume
@@ -43,13 +43,30 @@ pub struct ErrorLevel<T: Real> {
     /// Uncertainty of `k` here (N/mm): the level's fit, its residual and
     /// the interpolation between levels.
     pub stiffness_sd_n_per_mm: T,
+    /// The part of `P_int`'s offset at rest that is the membrane's
+    /// lingering inflating branch (kPa, ≥ 0, above the curve): what of the
+    /// loading's offset at rest, reached by inflating as a deployment is,
+    /// the sweeps' hysteresis explains. Every actuator last inflated shows
+    /// it with the same sign, so the step counts the part all of them share
+    /// as one shared offset ([`crate::bound`]). 0 in files from before it:
+    /// the offset is then all the actuator's own, as it was.
+    #[serde(default = "zero")]
+    pub shared_offset_kpa: T,
+}
+
+fn zero<T: Real>() -> T {
+    T::zero()
 }
 
 /// What an actuator's step needs of its errors at one volume.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Errors<T: Real> {
-    /// Variance of the pressure at rest: white noise and `P_int`'s offset (kPa²).
+    /// Variance of the pressure at rest: noise and `P_int`'s offset, its
+    /// own and its shared part (kPa²).
     pub pressure_kpa2: T,
+    /// The shared part of `P_int`'s offset at rest (kPa, a deviation):
+    /// within `pressure_kpa2`, which the step may count as shared.
+    pub shared_kpa: T,
     /// Variance `P_int` gains while the volume moves: the hysteresis (kPa²).
     pub hysteresis_kpa2: T,
     /// Variance of the force beyond its line in pressure (mN²).
@@ -72,6 +89,7 @@ impl<T: Real> ErrorLevel<T> {
             force_residual_mn: c(self.force_residual_mn),
             transmission_sd_mn_per_kpa: c(self.transmission_sd_mn_per_kpa),
             stiffness_sd_n_per_mm: c(self.stiffness_sd_n_per_mm),
+            shared_offset_kpa: c(self.shared_offset_kpa),
         }
     }
 }
@@ -99,6 +117,7 @@ pub fn validate<T: Real>(levels: &[ErrorLevel<T>]) -> Result<(), ErrorModelError
             l.force_residual_mn,
             l.transmission_sd_mn_per_kpa,
             l.stiffness_sd_n_per_mm,
+            l.shared_offset_kpa,
         ];
         let finite = l.volume_ul.is_finite() && l.p_int_residual_kpa.is_finite();
         if !(finite && deviations.iter().all(|&d| d.is_finite() && d >= T::zero())) {
@@ -118,6 +137,7 @@ pub fn validate<T: Real>(levels: &[ErrorLevel<T>]) -> Result<(), ErrorModelError
             l.force_residual_mn,
             l.transmission_sd_mn_per_kpa,
             l.stiffness_sd_n_per_mm,
+            l.shared_offset_kpa,
         ]
         .iter()
         .all(|&d| d == T::zero())
@@ -153,8 +173,12 @@ pub fn errors_at<T: Real>(levels: &[ErrorLevel<T>], volume_ul: T) -> Option<Erro
     }
     let mix = |f: fn(&ErrorLevel<T>) -> T| f(below) + t * (f(above) - f(below));
     let sq = |x: T| x * x;
+    let shared_kpa = mix(|l| l.shared_offset_kpa);
     Some(Errors {
-        pressure_kpa2: sq(mix(|l| l.pressure_noise_kpa)) + sq(mix(|l| l.p_int_residual_kpa)),
+        pressure_kpa2: sq(mix(|l| l.pressure_noise_kpa))
+            + sq(mix(|l| l.p_int_residual_kpa))
+            + sq(shared_kpa),
+        shared_kpa,
         hysteresis_kpa2: sq(mix(|l| l.hysteresis_kpa)),
         force_mn2: sq(mix(|l| l.force_residual_mn)),
         transmission: sq(mix(|l| l.transmission_sd_mn_per_kpa)),

@@ -342,6 +342,10 @@ impl<T: Real> Estimator<T> {
         let mut errors: Vec<ActuatorError<T>, MAX_ACTUATORS> = Vec::new();
         let [pmin, pmax] = self.calibration.sensor_range_kpa;
         let hold_z2 = T::of(HOLD_Z * HOLD_Z);
+        // The shared offset at rest (bound.rs): the least shared part any
+        // touching actuator shows, and each touching one's `a`.
+        let mut shared_kpa = T::of(f64::INFINITY);
+        let mut shared_gain = [T::zero(); MAX_ACTUATORS];
         let inputs = reading.volumes_ul.iter().zip(&reading.pressures_kpa);
         let slots = forces_mn
             .iter_mut()
@@ -392,7 +396,16 @@ impl<T: Real> Estimator<T> {
                     let _ = errors.push(ActuatorError {
                         force_mn2: bound::force_variance(touching, f_raw, raw),
                         stiffness: e.stiffness,
+                        shared_mn: T::zero(),
                     });
+                    if touching {
+                        if !(shared_kpa <= e.shared_kpa) {
+                            shared_kpa = e.shared_kpa;
+                        }
+                        if let Some(g) = shared_gain.get_mut(i) {
+                            *g = transmission;
+                        }
+                    }
                     // Contact with its uncertainty: sure only beyond HOLD_Z
                     // deviations of the force (NaN: not sure).
                     holds = touching && above * above > hold_z2 * raw;
@@ -411,6 +424,13 @@ impl<T: Real> Estimator<T> {
             if holds {
                 *held_k = *k;
                 held_bits |= bit;
+            }
+        }
+        // Shared only once the touching volumes stand still: one that moved
+        // lately may have deflated, its branch then below the curve.
+        if moving & contact == 0 && shared_kpa.is_finite() {
+            for (e, &g) in errors.iter_mut().zip(&shared_gain) {
+                e.shared_mn = g * shared_kpa;
             }
         }
         let n = self.len();
@@ -462,6 +482,7 @@ impl<T: Real> Estimator<T> {
                 if held_bits & (1 << i) == 0 {
                     *f = pj;
                     e.force_mn2 = var;
+                    e.shared_mn = T::zero();
                 }
             }
             w_sure = self.geometry.wrench(f_a.get(..n).unwrap_or(&[]));

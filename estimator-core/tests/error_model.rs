@@ -11,6 +11,7 @@ fn level(volume_ul: f64, sd: f64) -> ErrorLevel<f64> {
         force_residual_mn: 10.0 * sd,
         transmission_sd_mn_per_kpa: 2.0 * sd,
         stiffness_sd_n_per_mm: 0.01 * sd,
+        shared_offset_kpa: 0.0,
     }
 }
 

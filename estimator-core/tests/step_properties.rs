@@ -121,10 +121,10 @@ fn actuator() -> impl Strategy<Value = Actuator<f64>> {
 fn error_level() -> impl Strategy<Value = ErrorLevel<f64>> {
     (
         (0.0f64..2.0, -2.0f64..2.0, 0.0f64..2.0),
-        (0.0f64..50.0, 0.0f64..20.0, 0.0f64..0.5),
+        (0.0f64..50.0, 0.0f64..20.0, 0.0f64..0.5, 0.0f64..1.0),
     )
         .prop_map(
-            |((noise, offset, hysteresis), (force, a_sd, k_sd))| ErrorLevel {
+            |((noise, offset, hysteresis), (force, a_sd, k_sd, shared))| ErrorLevel {
                 volume_ul: 0.0,
                 pressure_noise_kpa: noise,
                 p_int_residual_kpa: offset,
@@ -132,6 +132,7 @@ fn error_level() -> impl Strategy<Value = ErrorLevel<f64>> {
                 force_residual_mn: force,
                 transmission_sd_mn_per_kpa: a_sd,
                 stiffness_sd_n_per_mm: k_sd,
+                shared_offset_kpa: shared,
             },
         )
 }

@@ -103,7 +103,6 @@ fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
     let behaviours = behaviours().into_iter().map(|r| {
         let expect = match r.name {
             "two levels" => Expect::Refused,
-            "3x play" => Expect::Shared,
             "contact loss" => Expect::Shown,
             _ => Expect::Bound,
         };

@@ -50,6 +50,7 @@ fn actuator(i: usize) -> Actuator<f64> {
             force_residual_mn: 0.0,
             transmission_sd_mn_per_kpa: 0.5,
             stiffness_sd_n_per_mm: 0.004,
+            shared_offset_kpa: 0.0,
         })
         .collect(),
     }

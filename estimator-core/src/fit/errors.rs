@@ -43,6 +43,10 @@ const LEAVE_OUT_GROWTH: f64 = 4.0;
 /// the signal (a ramp turning), not noise.
 const KINK_DEVIATIONS: f64 = 5.0;
 
+/// Samples of a level at most this share of its largest compression are
+/// the tube at rest at first contact.
+const REST_COMPRESSION: f64 = 0.02;
+
 /// The length of a held-out block (s): longer than the correlation of a
 /// sensor's noise, shorter than a loading ramp.
 pub const BLOCK_S: f64 = 1.0;
@@ -225,8 +229,9 @@ fn jackknife(estimates: &[(f64, f64)]) -> [f64; 2] {
 }
 
 /// Half the gap between the free-inflation residuals while inflating and
-/// while deflating, within `half_width_ul` of `volume_ul`; 0 where either
-/// direction has fewer than three samples there.
+/// while deflating, within `half_width_ul` of `volume_ul`, positive where
+/// the inflating branch is above; 0 where either direction has fewer than
+/// three samples there.
 fn hysteresis_kpa(
     inflation: &[InflationSample],
     spline: &Spline,
@@ -255,7 +260,48 @@ fn hysteresis_kpa(
     if n_up < 3.0 || n_down < 3.0 {
         return 0.0;
     }
-    (0.5 * (up / n_up - down / n_down)).abs()
+    0.5 * (up / n_up - down / n_down)
+}
+
+/// The mean of `P_int`'s offset over a level's samples at rest at first
+/// contact (compression at most [`REST_COMPRESSION`] of the level's
+/// largest): the pressure above the curve less what the reference force
+/// explains (`a_mn_per_kpa` the level's). 0 without such samples.
+pub(super) fn rest_offset_kpa<'a, I>(
+    samples: I,
+    p_ext: &impl Fn(&LoadingSample) -> f64,
+    a_mn_per_kpa: f64,
+) -> f64
+where
+    I: Iterator<Item = &'a LoadingSample> + Clone,
+{
+    let most = samples
+        .clone()
+        .map(|s| s.compression_mm)
+        .fold(0.0, f64::max);
+    let (mut sum, mut n) = (0.0, 0.0);
+    for s in samples.filter(|s| s.compression_mm <= REST_COMPRESSION * most) {
+        sum += p_ext(s) - s.force_mn / a_mn_per_kpa;
+        n += 1.0;
+    }
+    if n > 0.0 { sum / n } else { 0.0 }
+}
+
+/// The part of a level's offset at rest that the membrane's lingering
+/// inflating branch explains, at most the size of the level's whole offset
+/// `offset_kpa` (scaled). The level was reached by inflating, as a
+/// deployment is, so a branch that lingers leaves `P_int` above the curve
+/// at rest (`rest_kpa`, where the tube rests: no loop of the pressing in
+/// it) by up to the sweeps' hysteresis `branch_kpa` (signed: the inflating
+/// branch above is positive). Only that part is shared with the other
+/// actuators; below the curve, or beyond the hysteresis, the offset is the
+/// actuator's own (its curve's misfit, its noise, a loop under load).
+fn lingering_kpa(offset_kpa: f64, rest_kpa: f64, branch_kpa: f64) -> f64 {
+    if rest_kpa > 0.0 && branch_kpa > 0.0 {
+        offset_kpa.abs().min(rest_kpa).min(branch_kpa)
+    } else {
+        0.0
+    }
 }
 
 /// The free sweeps' residual against `P_int`, averaged per bin of volume:
@@ -482,19 +528,24 @@ pub(super) fn error_model(
         } else {
             0.05 * max_volume_ul
         };
+        let branch = hysteresis_kpa(inflation, spline, l.volume_ul, half_width);
+        let offset = factor * l.p_int_residual_kpa;
+        let shared = lingering_kpa(offset, l.rest_offset_kpa, branch);
+        let own = libm::sqrt((offset * offset - shared * shared).max(0.0));
         let _ = out.push(ErrorLevel {
             volume_ul: l.volume_ul,
             pressure_noise_kpa: factor * l.pressure_noise_kpa,
             // The misfit between levels is not what held-out loading
             // blocks test: it stays as measured.
-            p_int_residual_kpa: libm::hypot(factor * l.p_int_residual_kpa, l.p_int_misfit_kpa),
-            hysteresis_kpa: hysteresis_kpa(inflation, spline, l.volume_ul, half_width),
+            p_int_residual_kpa: libm::hypot(own, l.p_int_misfit_kpa),
+            hysteresis_kpa: branch.abs(),
             // The force line's misfit is in the held-out pressure deviation.
             force_residual_mn: 0.0,
             transmission_sd_mn_per_kpa: libm::sqrt(
                 factor * factor * l.transmission_variance + a_interp * a_interp,
             ),
             stiffness_sd_n_per_mm: libm::sqrt(l.stiffness_variance + k_interp * k_interp),
+            shared_offset_kpa: shared,
         });
     }
     out

@@ -197,6 +197,10 @@ pub struct Level {
     /// level's neighbours (kPa): a snap or a kink the curve smooths over,
     /// which no loading level need see.
     pub p_int_misfit_kpa: f64,
+    /// The mean of `P_int`'s offset where the tube rests at first contact
+    /// (kPa, signed): what lingers of the inflation to the level, before
+    /// and after the pressing, without the pressing's own loop.
+    pub rest_offset_kpa: f64,
     /// The reference force's white noise (mN), which held-out residuals
     /// carry and the estimate does not.
     pub reference_noise_mn: f64,
@@ -472,6 +476,7 @@ fn fit_levels(
         if errors::block_count(first_s, last_s) < errors::MIN_BLOCKS {
             return Err(short);
         }
+        let rest_offset_kpa = errors::rest_offset_kpa(samples.clone(), &p_ext, a.slope);
         let held = errors::held_out(samples, group.time_s, &p_ext, noise_p2, a.slope, k.spread_x)
             .ok_or(FitError::DegenerateLevel { volume_ul })?;
         let level = Level {
@@ -485,6 +490,7 @@ fn fit_levels(
             pressure_noise_kpa: held.pressure_kpa,
             p_int_residual_kpa: -a.intercept / a.slope,
             p_int_misfit_kpa: 0.0,
+            rest_offset_kpa,
             reference_noise_mn: held.reference_noise_mn,
         };
         let _ = levels.push(level);

@@ -48,6 +48,7 @@ pub fn error_model(noise_kpa: f64) -> heapless::Vec<ErrorLevel<f64>, MAX_ERROR_L
             force_residual_mn: 1.0,
             transmission_sd_mn_per_kpa: 0.01 * (80.0 - 0.06 * v),
             stiffness_sd_n_per_mm: 0.005 * 1.0e-3 * v,
+            shared_offset_kpa: 0.0,
         })
         .collect()
 }
