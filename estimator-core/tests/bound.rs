@@ -166,10 +166,78 @@ fn each_error_source_widens_the_bound() {
     // Hysteresis while moving is not in the bound of a step.
     let moving = bound_with(&|l| l.hysteresis_kpa = 3.0);
     assert_eq!(moving.tip_bound_mm, base.tip_bound_mm);
-    // An offset at rest on every actuator is counted as independent ones:
-    // wider than need be (it would largely cancel in H f), never narrower.
+    // An offset at rest on every actuator, each its own: independent ones.
     let common = bound_with(&|l| l.p_int_residual_kpa = -0.1);
     assert!(common.tip_bound_mm > wider[1].tip_bound_mm);
+}
+
+#[test]
+fn a_shared_offset_at_rest_is_carried_as_the_one_offset_it_is() {
+    let settings = Settings::default();
+    let c_kpa = 0.4;
+    // Only an offset at rest: shared by every actuator, or each its own.
+    let with = |shared: bool| {
+        let mut c = paper_calibration();
+        for a in c.actuators.iter_mut() {
+            a.error_model = error_model(0.0);
+        }
+        for l in c
+            .actuators
+            .iter_mut()
+            .flat_map(|a| a.error_model.iter_mut())
+        {
+            (l.p_int_residual_kpa, l.force_residual_mn) = (0.0, 0.0);
+            (l.transmission_sd_mn_per_kpa, l.stiffness_sd_n_per_mm) = (0.0, 0.0);
+            if shared {
+                l.shared_offset_kpa = c_kpa;
+            } else {
+                l.p_int_residual_kpa = c_kpa;
+            }
+        }
+        Estimator::new(c).unwrap()
+    };
+    let (shared, own) = (with(true), with(false));
+    let reading = reading_for(&shared, VOLUME_UL, &TILTED);
+    let step =
+        |est: &Estimator<f64>, r, moving| est.step(&settings, r, moving, &mut Preload::default());
+    let at_rest = step(&shared, &reading, 0);
+    // The offset realised: every pressure `c` above its curve. The shared
+    // term's deviations are exactly how far that moves the deflection.
+    let mut offset = reading;
+    for p in offset.pressures_kpa.iter_mut().take(6) {
+        *p += c_kpa;
+    }
+    let moved = step(&shared, &offset, 0);
+    let (d, sd) = (at_rest.deflection, at_rest.deflection_sd);
+    let pairs = [
+        (moved.deflection.dx_mm - d.dx_mm, sd.dx_mm),
+        (moved.deflection.dy_mm - d.dy_mm, sd.dy_mm),
+        (moved.deflection.thx_rad - d.thx_rad, sd.thx_rad),
+        (moved.deflection.thy_rad - d.thy_rad, sd.thy_rad),
+    ];
+    for (k, (du, sd)) in pairs.into_iter().enumerate() {
+        assert!(
+            (du.abs() - sd).abs() <= 1e-9 * (1.0 + sd),
+            "component {k}: {du} {sd}"
+        );
+    }
+    let dx = moved.wrench.fx_mn - at_rest.wrench.fx_mn;
+    assert!((dx.abs() - at_rest.wrench_sd.fx_mn).abs() < 1e-9);
+    // It largely cancels on the paper's robot; counted as six independent
+    // offsets it would not.
+    let independent = step(&own, &reading, 0);
+    assert_eq!(independent.tip_mm, at_rest.tip_mm);
+    assert!(
+        at_rest.tip_bound_mm - at_rest.tip_mm
+            < 0.5 * (independent.tip_bound_mm - independent.tip_mm)
+    );
+    // While a touching volume moves, its branch's sign is not known: the
+    // offset is each actuator's own again.
+    let moving = step(&shared, &reading, 0b100);
+    assert_eq!(
+        moving.tip_bound_mm,
+        step(&own, &reading, 0b100).tip_bound_mm
+    );
 }
 
 #[test]

@@ -404,3 +404,39 @@ fn more_levels_than_the_model_holds_are_thinned_keeping_the_ends() {
     assert_eq!((kept[0], kept[kept.len() - 1]), (280.0, 680.0));
     assert!(kept.windows(2).all(|w| w[0] < w[1]));
 }
+
+#[test]
+fn a_lingering_inflating_branch_is_the_shared_offset_and_a_loop_under_load_is_not() {
+    let levels = [300.0, 450.0, 600.0];
+    let inflation = hysteretic_sweeps(0.3, 0.1, &mut Noise(8));
+    // Every level reached by inflating: 0.2 kPa of the upper branch stays.
+    let lingering = loading_with(&levels, &mut Noise(9), |_, _| 0.2);
+    let (act, report) = fit_actuator(90.0, 3.5, &inflation, &lingering).unwrap();
+    for l in &act.error_model {
+        // Scaled, as every offset at rest is, by the conformal factor.
+        let total = l.p_int_residual_kpa.hypot(l.shared_offset_kpa);
+        let factor = report.conformal.factor;
+        assert!((total / factor - 0.2).abs() < 0.05, "{l:?} {factor}");
+        assert!(l.shared_offset_kpa > 0.8 * total, "{l:?}");
+    }
+    // A loop of the pressing (up while pressed, down while released, none
+    // at rest): the actuator's own, never shared.
+    let up = |n: usize| n % 201 <= 100;
+    let looped = loading_with(&levels, &mut Noise(9), |_, n| {
+        let c = (n % 201).min(200 - n % 201) as f64 / 100.0;
+        if up(n) { 0.4 * c } else { -0.4 * c }
+    });
+    let (act, _) = fit_actuator(90.0, 3.5, &inflation, &looped).unwrap();
+    for l in &act.error_model {
+        assert!(l.shared_offset_kpa < 0.02, "{l:?}");
+    }
+    // Without hysteresis in the sweeps, an offset at rest is the curve's
+    // misfit, each actuator's own.
+    let plain = sweeps(2, 0.1, &mut Noise(10));
+    let (act, report) = fit_actuator(90.0, 3.5, &plain, &lingering).unwrap();
+    for l in &act.error_model {
+        let factor = report.conformal.factor;
+        assert!(l.shared_offset_kpa < 0.03, "{l:?}");
+        assert!((l.p_int_residual_kpa / factor - 0.2).abs() < 0.05, "{l:?}");
+    }
+}

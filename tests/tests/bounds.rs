@@ -9,11 +9,12 @@
 //! The robots with one behaviour of a real rig each (`behaviours`) are
 //! judged the same, except: a characterisation that cannot support a bound
 //! (two loading levels) must be refused by `calibrate`, contact loss is
-//! printed here and judged by `contact_loss.rs`, and the two robots whose
-//! play lingers at rest, an offset all actuators share, are held to safety
-//! only (coverage ≥ 93 %, nothing missed) until the step counts shared
-//! offsets as shared. A robot on that list that meets every criterion
-//! fails the test, so the list stays true. (The robots where an actuator's
+//! printed here and judged by `contact_loss.rs`, and "soft play" is held
+//! to safety only (coverage ≥ 93 %, nothing missed): its lingering play
+//! is now counted as the one shared offset it is (as "3x play"'s, which
+//! is judged in full), but its bound stays wide by `a`'s uncertainty (the
+//! jackknife over blocks reads twice the error `a` has). A robot on that
+//! list that meets every criterion fails the test, so the list stays true. (The robots where an actuator's
 //! force comes near its threshold, the sample among them, are judged in
 //! full: the step knows each actuator's preload from the rows' history.)
 
@@ -32,10 +33,10 @@ enum Expect {
     /// `calibrate` refuses it (exit 3).
     Refused,
     /// Safe (coverage at least 93 %, no unsafe row missed), but wider
-    /// than the criteria allow: an offset at rest that all actuators share
-    /// (a lingering play), which the step counts as independent until it
-    /// carries shared offsets (issue 16, the step's part).
-    Shared,
+    /// than the criteria allow: a bound wider than its errors (soft play:
+    /// `a`'s uncertainty, read from loading blocks its relaxing play
+    /// tilts).
+    Wide,
     /// Printed only (judged elsewhere).
     Shown,
 }
@@ -95,7 +96,7 @@ fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
     )];
     let robots = robots().into_iter().map(|r| {
         let expect = match r.name {
-            "soft play" => Expect::Shared,
+            "soft play" => Expect::Wide,
             _ => Expect::Bound,
         };
         (r, expect)
@@ -145,7 +146,7 @@ fn the_bound_and_its_alarm_hold_on_the_sample_and_robots_never_seen() {
             Expect::Refused => failures.push(format!("{name}: calibrated, should be refused")),
             Expect::Shown => {}
             Expect::Bound => failures.extend(criteria(name, j)),
-            Expect::Shared => {
+            Expect::Wide => {
                 if !(j.coverage >= 0.93 && j.alarm.unsafe_rows > 0 && j.alarm.missed == 0) {
                     failures.push(format!("{name}: not safe: {j:?}"));
                 }
