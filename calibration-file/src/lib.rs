@@ -29,6 +29,7 @@
 //! force_residual_mn = 0.0
 //! transmission_sd_mn_per_kpa = 0.25
 //! stiffness_sd_n_per_mm = 0.0005
+//! shared_offset_kpa = 0.02  # optional: 0 in files from before it
 //! ```
 
 pub use estimator_core;

@@ -185,3 +185,35 @@ fn criteria(name: &str, j: &Judgement) -> Vec<String> {
     }
     failures
 }
+
+/// A file from before `shared_offset_kpa` loads, each offset at rest then
+/// the actuator's own: the bound it gave before.
+#[test]
+fn a_calibration_from_before_the_shared_offset_loads_with_each_offset_its_own() {
+    let text = std::fs::read_to_string(sample("calibration.toml")).unwrap();
+    let old: String = text
+        .lines()
+        .filter(|l| !l.starts_with("shared_offset_kpa"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(old.len() < text.len(), "the sample has shared offsets");
+    let old = calfile::parse(&old).unwrap();
+    let new = calfile::parse(&text).unwrap();
+    let levels = |e: &estimator_core::Estimator<f64>| {
+        e.calibration()
+            .actuators
+            .iter()
+            .flat_map(|a| a.error_model.clone())
+            .collect::<Vec<_>>()
+    };
+    for (o, n) in levels(&old).iter().zip(levels(&new)) {
+        assert_eq!(o.shared_offset_kpa, 0.0);
+        assert_eq!(
+            *o,
+            estimator_core::ErrorLevel {
+                shared_offset_kpa: 0.0,
+                ..n
+            }
+        );
+    }
+}
