@@ -21,7 +21,7 @@
 //! by what cancels).
 //!
 //! The tip vector `t = T u` has `Σt = T Σu Tᵀ`. The bound on `|t|` at
-//! `z` standard deviations (see [`tip_bound`]) spreads the error along `t`
+//! `z` standard deviations (see [`TipSpread::bound`]) spreads the error along `t`
 //! (one-sided) and across it (which can only lengthen `t`).
 
 use nalgebra::Vector4;

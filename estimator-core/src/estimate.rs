@@ -399,7 +399,7 @@ impl<T: Real> Estimator<T> {
                         shared_mn: T::zero(),
                     });
                     if touching {
-                        if !(shared_kpa <= e.shared_kpa) {
+                        if e.shared_kpa < shared_kpa {
                             shared_kpa = e.shared_kpa;
                         }
                         if let Some(g) = shared_gain.get_mut(i) {

@@ -11,7 +11,10 @@
 //!   levels around it.
 //! - `P_int` at a level: the loading's pressure at rest against the curve
 //!   (the loading is not in `P_int`'s fit), and the free sweeps' local
-//!   misfit between this level and its neighbours.
+//!   misfit between this level and its neighbours. Of the offset at rest,
+//!   the part that a lingering inflating branch explains is shared with
+//!   the other actuators (see `lingering_kpa`); the rest is the
+//!   actuator's own.
 //! - Then split-conformal scaling: one factor per actuator, the least
 //!   that brings the held-out blocks' forces within their two-sided 95 %
 //!   limits, so that the bound's 95 % is earned on held-out data. It

@@ -24,7 +24,9 @@
 //!   rest from the force fit's intercept, the force fit's residual beyond
 //!   noise, the sampling error of `a` and `k` and what interpolating them
 //!   between levels misses (each level left out in turn), the stiffness
-//!   fit's residual as an error of `k`, and the free sweeps' hysteresis.
+//!   fit's residual as an error of `k`, the free sweeps' hysteresis, and
+//!   the part of the offset at rest that a lingering inflating branch
+//!   explains, which every actuator shares (see `errors`).
 //!
 //! Fitting streams over the samples; it allocates nothing.
 
