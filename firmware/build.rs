@@ -88,11 +88,12 @@ mod board {
             .map_or("None".to_string(), |t| format!("Some({})", bits(t)));
         format!(
             "estimator_core::Settings {{ contact_threshold_mn: {threshold}, lever_mm: {}, \
-             admissible_radius_mm: {}, clear_margin_mm: {}, alarm_z: {} }}",
+             admissible_radius_mm: {}, clear_margin_mm: {}, alarm_z: {}, filter: {} }}",
             bits(s.lever_mm),
             bits(s.admissible_radius_mm),
             bits(s.clear_margin_mm),
-            bits(s.alarm_z)
+            bits(s.alarm_z),
+            s.filter
         )
     }
 

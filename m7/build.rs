@@ -11,8 +11,8 @@ mod vectors;
 use std::{error::Error, fs, io::Read, path::Path};
 
 use estimator_core::{
-    Actuator, Calibration, Curve, Estimator, History, MAX_ACTUATORS, Preload, Reading, Settings,
-    Status, calibration::CALIBRATION_VERSION,
+    Actuator, Calibration, Curve, Estimator, Filter, History, MAX_ACTUATORS, Preload, Reading,
+    Settings, Status, calibration::CALIBRATION_VERSION, filter,
 };
 use heapless::String;
 use vectors::{CalibrationVector, Outcome, StepVector, Validation, frame};
@@ -85,22 +85,24 @@ fn main() -> Result<()> {
     // middle of trans_1, every actuator inflated and the robot deflected.
     let typical = rows
         .iter()
-        .find(|(label, _, _)| label == "trans_1 row 1002")
+        .find(|row| row.label == "trans_1 row 1002")
         .cloned()
         .ok_or("trans_1 has no row 1002")?;
-    cases.push(Case::new(0, None, typical.0.clone(), typical.1).with(typical.2.clone()));
-    for (i, (label, reading, preload)) in rows.into_iter().enumerate() {
+    let first = Case::new(0, None, typical.label.clone(), typical.reading);
+    cases.push(first.with(typical.preload.clone()).filtered(&typical));
+    for (i, row) in rows.into_iter().enumerate() {
         // Every fifth row with the paper's threshold of 0 mN, the rest with
         // the noise floors; every third with the volumes moving.
         let threshold = (i % 5 == 4).then_some(0.0);
-        let mut case = Case::new(0, threshold, label, reading).with(preload);
+        let case = Case::new(0, threshold, row.label.clone(), row.reading);
+        let mut case = case.with(row.preload.clone()).filtered(&row);
         if i % 3 == 1 {
             case.moving = ALL_MOVING;
         }
         cases.push(case);
     }
-    cases.extend(edge_cases(&typical.1, &soft)?);
-    cases.extend(contact_loss_cases(&typical.1, &sample_cal, &device)?);
+    cases.extend(edge_cases(&typical.reading, &soft)?);
+    cases.extend(contact_loss_cases(&typical.reading, &sample_cal, &device)?);
 
     let mut bytes = Vec::new();
     for (seq, case) in cases.iter().enumerate() {
@@ -146,6 +148,10 @@ struct Case {
     reading: Reading<f32>,
     /// The preloads learnt before this reading.
     preload: Preload<f32>,
+    /// The filter's state before this reading.
+    filter: Filter<f32>,
+    /// Microseconds since the reading before.
+    elapsed_us: u32,
     /// The exact status and (if given) alarm an edge case must come out with.
     must: Option<(Status, Option<bool>)>,
 }
@@ -164,12 +170,23 @@ impl Case {
             label: label.into(),
             reading,
             preload: Preload::default(),
+            filter: Filter::default(),
+            elapsed_us: SAMPLE_PERIOD_US,
             must: None,
         }
     }
 
     fn with(self, preload: Preload<f32>) -> Self {
         Self { preload, ..self }
+    }
+
+    /// With the filter's state the trial's rows before left.
+    fn filtered(self, row: &TrialRow) -> Self {
+        Self {
+            filter: row.filter.clone(),
+            elapsed_us: row.elapsed_us,
+            ..self
+        }
     }
 
     fn must(self, status: Status, alarm: bool) -> Self {
@@ -210,7 +227,9 @@ impl Case {
             pressures_kpa: self.reading.pressures_kpa.map(f64::from),
         };
         let mut after = self.preload.clone();
-        let host = device.step(&settings, &self.reading, self.moving, &mut after);
+        let mut host = device.step(&settings, &self.reading, self.moving, &mut after);
+        let mut filter_after = self.filter.clone();
+        filter_after.apply(&settings, self.elapsed_us, &mut host);
         if let Some((status, alarm)) = self.must
             && (host.status != status || alarm.is_some_and(|a| a != host.alarm))
         {
@@ -231,14 +250,23 @@ impl Case {
             volumes_ul: self.reading.volumes_ul,
             pressures_kpa: self.reading.pressures_kpa,
             host: Outcome::of(&host),
-            reference: Outcome::of(&reference.step(
-                &settings64,
-                &reading64,
-                self.moving,
-                &mut self.preload.cast(),
-            )),
+            reference: Outcome::of(&{
+                let mut e = reference.step(
+                    &settings64,
+                    &reading64,
+                    self.moving,
+                    &mut self.preload.cast(),
+                );
+                self.filter
+                    .cast::<f64>()
+                    .apply(&settings64, self.elapsed_us, &mut e);
+                e
+            }),
             preload: self.preload.clone(),
             preload_after: after,
+            filter: self.filter.clone(),
+            elapsed_us: self.elapsed_us,
+            filter_after,
             frame: heapless::Vec::from_slice(encoded).map_err(|_| "frame too long")?,
         })
     }
@@ -260,8 +288,19 @@ fn vector_trials() -> Result<Vec<&'static str>> {
     Ok(moved.chain([contact, DRIFT_TRIAL]).collect())
 }
 
-/// A trial row's label, its reading, and the preloads learnt before it.
-type TrialRow = (std::string::String, Reading<f32>, Preload<f32>);
+/// The sample trials' period (µs): the time the edge cases take.
+const SAMPLE_PERIOD_US: u32 = 10_000;
+
+/// A trial row: its label, its reading, and the state the rows before it
+/// left (the preloads learnt, the filter) with the time since the last.
+#[derive(Clone)]
+struct TrialRow {
+    label: std::string::String,
+    reading: Reading<f32>,
+    preload: Preload<f32>,
+    filter: Filter<f32>,
+    elapsed_us: u32,
+}
 
 /// Evenly spaced rows of each trial, as the host parses them (f64, then f32),
 /// each with the preloads learnt by the rows before it (the whole trial
@@ -281,6 +320,7 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
                 .position(|h| *h == name)
                 .ok_or(format!("{}: no column {name}", path.display()))
         };
+        let t = column("t_s".into())?;
         let mut v = [0; 6];
         let mut p = [0; 6];
         for i in 0..6 {
@@ -292,6 +332,7 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
         let picked =
             |i: usize| i == 1000 || (i.is_multiple_of(stride) && i / stride < ROWS_PER_TRIAL);
         let mut history = History::default();
+        let (mut filter, mut last_t_s) = (Filter::default(), None);
         for (index, line) in body.iter().enumerate() {
             let cells: Vec<&str> = line.split(',').collect();
             let cell = |c: usize| -> Result<f32> {
@@ -305,13 +346,23 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
                 reading.volumes_ul[i] = cell(v[i])?;
                 reading.pressures_kpa[i] = cell(p[i])?;
             }
-            let preload = history.preload().clone();
-            history.step(estimator, &Settings::default(), &reading);
+            let t_s: f64 = cells.get(t).ok_or("no t_s")?.trim().parse()?;
+            let elapsed_us = filter::elapsed_us(last_t_s, t_s);
+            last_t_s = Some(t_s);
+            let before = (history.preload().clone(), filter.clone());
+            let mut e = history.step(estimator, &Settings::default(), &reading);
+            filter.apply(&Settings::default(), elapsed_us, &mut e);
             if !picked(index) {
                 continue;
             }
-            // Line numbers as a person counts them, header = 1.
-            rows.push((format!("{name} row {}", index + 2), reading, preload));
+            rows.push(TrialRow {
+                // Line numbers as a person counts them, header = 1.
+                label: format!("{name} row {}", index + 2),
+                reading,
+                preload: before.0,
+                filter: before.1,
+                elapsed_us,
+            });
         }
     }
     Ok(rows)

@@ -59,6 +59,9 @@ pub fn force_variance<T: Real>(contact: bool, f_raw_mn: T, raw_variance: T) -> T
 pub struct ActuatorError<T: Real> {
     /// Variance of its force (mN²).
     pub force_mn2: T,
+    /// The part of `force_mn2` that is the pressure sensor's white noise,
+    /// which averages out over rows (mN²; [`crate::filter`]).
+    pub noise_mn2: T,
     /// Variance of its stiffness ((N/mm)²).
     pub stiffness: T,
 }
@@ -80,6 +83,8 @@ pub struct Spread<T: Real> {
     pub deflection: Vector4<T>,
     /// The tip vector's covariance `[xx, xy, yy]` (mm²).
     pub tip: [T; 3],
+    /// The part of `tip` from the forces' white noise (mm²).
+    pub tip_noise: [T; 3],
 }
 
 /// Carries the actuators' errors through `u = K⁻¹ H f` at the solved `u`;
@@ -97,6 +102,7 @@ pub fn spread<T: Real>(
     let micro = T::of(1e-6);
     let mut deflection = Vector4::zeros();
     let mut tip = [T::zero(); 3];
+    let mut tip_noise = [T::zero(); 3];
     for (i, (h, e)) in rows.iter().zip(errors).enumerate() {
         // N²: the force's own error and the stiffness's through δK u.
         let mut s = e.force_mn2 * micro;
@@ -110,8 +116,16 @@ pub fn spread<T: Real>(
         tip[0] += s * tx * tx;
         tip[1] += s * tx * ty;
         tip[2] += s * ty * ty;
+        let n = e.noise_mn2 * micro;
+        tip_noise[0] += n * tx * tx;
+        tip_noise[1] += n * tx * ty;
+        tip_noise[2] += n * ty * ty;
     }
-    Spread { deflection, tip }
+    Spread {
+        deflection,
+        tip,
+        tip_noise,
+    }
 }
 
 /// The tip's bounds for the tip vector `t` with covariance `[xx, xy, yy]`

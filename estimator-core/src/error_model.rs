@@ -50,6 +50,8 @@ pub struct ErrorLevel<T: Real> {
 pub struct Errors<T: Real> {
     /// Variance of the pressure at rest: white noise and `P_int`'s offset (kPa²).
     pub pressure_kpa2: T,
+    /// The white noise's part of `pressure_kpa2` (kPa²).
+    pub noise_kpa2: T,
     /// Variance `P_int` gains while the volume moves: the hysteresis (kPa²).
     pub hysteresis_kpa2: T,
     /// Variance of the force beyond its line in pressure (mN²).
@@ -153,8 +155,10 @@ pub fn errors_at<T: Real>(levels: &[ErrorLevel<T>], volume_ul: T) -> Option<Erro
     }
     let mix = |f: fn(&ErrorLevel<T>) -> T| f(below) + t * (f(above) - f(below));
     let sq = |x: T| x * x;
+    let noise_kpa2 = sq(mix(|l| l.pressure_noise_kpa));
     Some(Errors {
-        pressure_kpa2: sq(mix(|l| l.pressure_noise_kpa)) + sq(mix(|l| l.p_int_residual_kpa)),
+        pressure_kpa2: noise_kpa2 + sq(mix(|l| l.p_int_residual_kpa)),
+        noise_kpa2,
         hysteresis_kpa2: sq(mix(|l| l.hysteresis_kpa)),
         force_mn2: sq(mix(|l| l.force_residual_mn)),
         transmission: sq(mix(|l| l.transmission_sd_mn_per_kpa)),

@@ -148,6 +148,24 @@ pub struct Estimate<T: Real> {
     pub alarm: bool,
     /// Why the estimate cannot be trusted; empty when it can.
     pub status: Status,
+    /// Bit `i` set where actuator `i + 1`'s volume moved lately (the
+    /// step's input; the filter passes such rows through).
+    pub moving: u8,
+    /// What of the row's errors is white noise and what persists, where
+    /// the bound is one end's ([`crate::filter`] narrows only the first).
+    pub noise: Option<NoiseParts<T>>,
+}
+
+/// A row's errors split into what averages out over rows (the pressure
+/// sensors' white noise) and what does not (offsets, `a`, `k`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseParts<T: Real> {
+    /// Each force's white-noise variance (mN²); 0 out of contact.
+    pub forces_mn2: [T; MAX_ACTUATORS],
+    /// The tip vector's covariance from that noise, `[xx, xy, yy]` (mm²).
+    pub tip_noise_mm2: [T; 3],
+    /// The rest of the tip vector's covariance (mm²).
+    pub tip_systematic_mm2: [T; 3],
 }
 
 impl<T: Real> Estimate<T> {
@@ -166,6 +184,8 @@ impl<T: Real> Estimate<T> {
             deflection_sd: Deflection::of([nan; 4]),
             alarm: true,
             status,
+            moving: 0,
+            noise: None,
         }
     }
 }
@@ -331,6 +351,7 @@ impl<T: Real> Estimator<T> {
         let mut status = Status::empty();
         let mut contact = 0u8;
         let mut forces_mn = [nan; MAX_ACTUATORS];
+        let mut noise_mn2 = [T::zero(); MAX_ACTUATORS];
         // Stiffnesses in `K` of the actuators that surely hold, and of all.
         let mut held = [T::zero(); MAX_ACTUATORS];
         let mut stiffness = [T::zero(); MAX_ACTUATORS];
@@ -345,8 +366,9 @@ impl<T: Real> Estimator<T> {
         let inputs = reading.volumes_ul.iter().zip(&reading.pressures_kpa);
         let slots = forces_mn
             .iter_mut()
+            .zip(noise_mn2.iter_mut())
             .zip(held.iter_mut().zip(stiffness.iter_mut()));
-        for (i, ((a, ((&v, &p), (force, (held_k, k)))), &ambient)) in self
+        for (i, ((a, ((&v, &p), ((force, noise), (held_k, k)))), &ambient)) in self
             .calibration
             .actuators
             .iter()
@@ -385,12 +407,17 @@ impl<T: Real> Estimator<T> {
                     if moving & bit != 0 {
                         pressure_kpa2 += e.hysteresis_kpa2;
                     }
-                    let raw = transmission * transmission * pressure_kpa2
-                        + p_ext * p_ext * e.transmission
-                        + e.force_mn2;
+                    let a2 = transmission * transmission;
+                    let raw = a2 * pressure_kpa2 + p_ext * p_ext * e.transmission + e.force_mn2;
+                    // Out of contact the force is 0 whatever the noise:
+                    // its variance is all kept as it is.
+                    if touching {
+                        *noise = a2 * e.noise_kpa2;
+                    }
                     // At most one per actuator: the capacity holds them all.
                     let _ = errors.push(ActuatorError {
                         force_mn2: bound::force_variance(touching, f_raw, raw),
+                        noise_mn2: *noise,
                         stiffness: e.stiffness,
                     });
                     // Contact with its uncertainty: sure only beyond HOLD_Z
@@ -415,6 +442,7 @@ impl<T: Real> Estimator<T> {
         }
         let n = self.len();
         let mut estimate = Estimate::unknown(status);
+        estimate.moving = moving;
         estimate.contact = contact;
         estimate.forces_mn = forces_mn;
         if status.contains(Status::SENSOR_FAULT) {
@@ -548,6 +576,16 @@ impl<T: Real> Estimator<T> {
                     estimate.alarm_bound_mm = tip.bound(z);
                     estimate.deflection_sd = sd;
                     bounded = true;
+                    let own = spread.tip_noise;
+                    estimate.noise = (ends[1].is_none()).then(|| NoiseParts {
+                        forces_mn2: noise_mn2,
+                        tip_noise_mm2: own,
+                        tip_systematic_mm2: [
+                            spread.tip[0] - own[0],
+                            spread.tip[1] - own[1],
+                            spread.tip[2] - own[2],
+                        ],
+                    });
                 }
             }
         }

@@ -17,6 +17,7 @@
 //! - [`alarm`]: the alarm rule's latch, the same on the device and offline.
 //! - [`zeroing`]: ambient pressure from a recording's zero-volume start.
 //! - [`history`]: what the step keeps across readings, one type for all.
+//! - [`filter`]: the rows' history: the estimates filtered in order.
 //! - [`motion`]: which volumes moved lately (hysteresis in the bounds).
 //! - [`preload`]: each actuator's preload, learnt while all hold.
 //! - [`plausibility`]: readings well-formed but impossible (a frozen
@@ -31,6 +32,7 @@ pub mod calibration;
 pub mod curve;
 pub mod error_model;
 pub mod estimate;
+pub mod filter;
 pub mod fit;
 pub mod geometry;
 pub mod history;
@@ -49,6 +51,7 @@ pub use error_model::ErrorLevel;
 pub use estimate::{
     Deflection, Estimate, Estimator, Reading, Status, Wrench, tip_mm, tip_vector_mm,
 };
+pub use filter::Filter;
 pub use geometry::Geometry;
 pub use history::History;
 pub use ldlt::Ldlt4;

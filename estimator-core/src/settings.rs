@@ -28,6 +28,15 @@ pub struct Settings<T: Real> {
     /// Settings written before it existed read as the default.
     #[serde(default = "default_alarm_z")]
     pub alarm_z: T,
+    /// Whether the estimate uses the rows' history ([`crate::filter`]);
+    /// off, each row's estimate is its own (INTERFACES.md §6.2). Settings
+    /// written before it existed read as on.
+    #[serde(default = "default_filter")]
+    pub filter: bool,
+}
+
+fn default_filter() -> bool {
+    true
 }
 
 fn default_alarm_z<T: Real>() -> T {
@@ -59,6 +68,7 @@ impl<T: Real> Default for Settings<T> {
             admissible_radius_mm: T::of(DEFAULT_ADMISSIBLE_RADIUS_MM),
             clear_margin_mm: T::of(DEFAULT_CLEAR_MARGIN_MM),
             alarm_z: default_alarm_z(),
+            filter: default_filter(),
         }
     }
 }
@@ -125,6 +135,7 @@ impl<T: Real> Settings<T> {
             admissible_radius_mm: U::of(self.admissible_radius_mm.to_f64()),
             clear_margin_mm: U::of(self.clear_margin_mm.to_f64()),
             alarm_z: U::of(self.alarm_z.to_f64()),
+            filter: self.filter,
         }
     }
 }

@@ -10,6 +10,7 @@ fn settings(threshold: Option<f32>, lever: f32, radius: f32, margin: f32) -> Set
         admissible_radius_mm: radius,
         clear_margin_mm: margin,
         alarm_z: 3.0,
+        filter: true,
     }
 }
 

@@ -169,6 +169,7 @@ fn settings() -> impl Strategy<Value = Settings<f64>> {
             admissible_radius_mm: radius,
             clear_margin_mm: radius * margin_share * 0.999,
             alarm_z: z,
+            filter: true,
         })
 }
 

@@ -14,8 +14,8 @@ use core::{fmt::Write as _, task::Poll};
 use embedded_hal::{digital::OutputPin, i2c::I2c};
 use embedded_io::{Read, ReadReady, Write, WriteReady};
 use estimator_core::{
-    AlarmLatch, Calibration, Estimate, Estimator, History, MAX_ACTUATORS, Reading, Settings,
-    Status, zeroing::AmbientZeroing,
+    AlarmLatch, Calibration, Estimate, Estimator, Filter, History, MAX_ACTUATORS, Reading,
+    Settings, Status, zeroing::AmbientZeroing,
 };
 use protocol::{
     CalibrationSource, DeviceMessage, DeviceState, EstimateFrame, Hello, HostMessage, LogLevel,
@@ -147,6 +147,8 @@ pub struct Device<S, U, A, L, const N: usize> {
     zeroing: AmbientZeroing<f32>,
     /// The step's memory across readings (motion, plausibility, preloads).
     history: History<f32>,
+    /// The rows' history: the estimates filtered, in order.
+    filter: Filter<f32>,
     upload: UploadAssembler<CALIBRATION_BLOB_MAX>,
     /// Where a calibration is decoded before it is checked.
     staging: Calibration<f32>,
@@ -262,6 +264,7 @@ where
             calibration_source: CalibrationSource::None,
             zeroing: AmbientZeroing::default(),
             history: History::default(),
+            filter: Filter::default(),
             upload: UploadAssembler::new(),
             staging: Calibration::empty([f32::NAN; 2]),
             config,
@@ -328,12 +331,24 @@ where
 
     /// Ends the cycle: reading, estimate, alarm, frame.
     fn finish_cycle(&mut self, now: u64) -> Cycle {
+        let elapsed_us = self
+            .cycle_start_us
+            .map_or(0, |start| now.saturating_sub(start));
         self.cycle_start_us = Some(now);
         let mut reading = Reading::default();
         let faults = self.config.latched_faults
             | self.take_pressures(&mut reading)
             | self.take_volumes(now, &mut reading);
-        let (estimate, faults) = self.estimate(&reading, faults);
+        let (mut estimate, faults) = self.estimate(&reading, faults);
+        // Filtered after the step, before the latch; a device fault is
+        // never smoothed (the next cycle starts the filter again).
+        if faults.is_empty() {
+            let elapsed_us = u32::try_from(elapsed_us).unwrap_or(u32::MAX);
+            self.filter
+                .apply(&self.config.settings, elapsed_us, &mut estimate);
+        } else {
+            self.filter.reset();
+        }
         let verdict = estimate.alarm || !faults.is_empty();
         let alarm = self
             .latch
@@ -517,6 +532,7 @@ where
                 }
                 // Preloads learnt with the old calibration's curves are not the new one's.
                 self.history = History::default();
+                self.filter.reset();
                 let id = self.calibration_id();
                 self.calibration_source = CalibrationSource::Uploaded;
                 self.log(LogLevel::Info, format_args!("calibration {id:08x} loaded"));

@@ -29,6 +29,19 @@ pub struct SettingsArgs {
     /// standard deviations crosses the radius (1.645: 95 %, 3.09: 99.9 %).
     #[arg(long, value_name = "Z", default_value_t = DEFAULT_ALARM_Z as f32, allow_negative_numbers = true)]
     pub alarm_z: f32,
+    /// Whether the estimate uses the rows' history (a filter over the
+    /// per-row estimates); off gives each row's own estimate.
+    #[arg(long, value_name = "ON|OFF", default_value = "on")]
+    pub filter: Switch,
+}
+
+/// A setting that is on or off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Switch {
+    /// On.
+    On,
+    /// Off.
+    Off,
 }
 
 impl SettingsArgs {
@@ -41,6 +54,7 @@ impl SettingsArgs {
             admissible_radius_mm: self.admissible_radius_mm,
             clear_margin_mm: self.clear_margin_mm,
             alarm_z: self.alarm_z,
+            filter: self.filter == Switch::On,
         };
         settings
             .validate()

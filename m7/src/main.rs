@@ -182,10 +182,23 @@ fn check_steps(
         };
         let reading = vector.reading();
         let mut preload = vector.preload.clone();
-        let estimate = step::step(estimator, &settings, &reading, vector.moving, &mut preload);
+        let mut filter = vector.filter.clone();
+        let estimate = step::step(
+            estimator,
+            &settings,
+            &reading,
+            vector.moving,
+            &mut preload,
+            &mut filter,
+            vector.elapsed_us,
+        );
         check_estimate(&mut tally, &vector, &estimate);
         if preload != vector.preload_after {
             say!("mismatch preload {}", vector.label);
+            frame_failures += 1;
+        }
+        if filter != vector.filter_after {
+            say!("mismatch filter {}", vector.label);
             frame_failures += 1;
         }
         let message = frame(seq as u32, &reading, &estimate, estimator.len());
@@ -263,7 +276,8 @@ fn measure_step(
     // The calls take the state on from each other (ticked, maybe learnt
     // once more): a copy per call would count the copy.
     let mut preload = vector.preload.clone();
-    let moving = vector.moving;
+    let mut filter = vector.filter.clone();
+    let (moving, elapsed_us) = (vector.moving, vector.elapsed_us);
     let mut once = || {
         black_box(step::step(
             black_box(estimator),
@@ -271,6 +285,8 @@ fn measure_step(
             black_box(&reading),
             black_box(moving),
             black_box(&mut preload),
+            black_box(&mut filter),
+            black_box(elapsed_us),
         ));
     };
     let insns = counter

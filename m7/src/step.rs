@@ -1,9 +1,10 @@
-//! The estimate step under test: the core's own, or, built with the
+//! The estimate step under test, the filter after it as the device runs
+//! it ([`estimator_core::filter`]): the core's own, or, built with the
 //! `regression-pinv` feature for the checker's test only, the same step
 //! with its deflection taken through an SVD pseudo-inverse of `K`, the kind
 //! of change to the hot path that the step's instruction budget must catch.
 
-use estimator_core::{Estimate, Estimator, Preload, Reading, Settings};
+use estimator_core::{Estimate, Estimator, Filter, Preload, Reading, Settings};
 
 /// One estimate, as the device loop runs it.
 #[cfg(not(feature = "regression-pinv"))]
@@ -14,8 +15,12 @@ pub fn step(
     reading: &Reading<f32>,
     moving: u8,
     preload: &mut Preload<f32>,
+    filter: &mut Filter<f32>,
+    elapsed_us: u32,
 ) -> Estimate<f32> {
-    estimator.step(settings, reading, moving, preload)
+    let mut e = estimator.step(settings, reading, moving, preload);
+    filter.apply(settings, elapsed_us, &mut e);
+    e
 }
 
 /// One estimate with the deliberate regression: `u = K⁺ w` by SVD.
@@ -27,12 +32,15 @@ pub fn step(
     reading: &Reading<f32>,
     moving: u8,
     preload: &mut Preload<f32>,
+    filter: &mut Filter<f32>,
+    elapsed_us: u32,
 ) -> Estimate<f32> {
     use estimator_core::{MAX_ACTUATORS, tip_mm};
     use nalgebra::Vector4;
 
     let mut e = estimator.step(settings, reading, moving, preload);
     if !e.status.is_empty() {
+        filter.apply(settings, elapsed_us, &mut e);
         return e;
     }
     let mut k = [0.0f32; MAX_ACTUATORS];
@@ -56,5 +64,6 @@ pub fn step(
         e.deflection.thy_rad = u[3];
         e.tip_mm = tip_mm(&u, settings.lever_mm);
     }
+    filter.apply(settings, elapsed_us, &mut e);
     e
 }

@@ -3,8 +3,8 @@
 //! file in `OUT_DIR` is a plain sequence of postcard values.
 
 use estimator_core::{
-    Calibration, CalibrationError, Deflection, Estimate, MAX_ACTUATORS, Preload, Reading, Real,
-    Wrench,
+    Calibration, CalibrationError, Deflection, Estimate, Filter, MAX_ACTUATORS, Preload, Reading,
+    Real, Wrench,
 };
 use heapless::{String, Vec};
 use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
@@ -79,6 +79,12 @@ pub struct StepVector {
     pub preload: Preload<f32>,
     /// The host's preloads after the step (it learns where all hold).
     pub preload_after: Preload<f32>,
+    /// The filter's state before this reading, and the time since the last.
+    pub filter: Filter<f32>,
+    /// Microseconds since the reading before (the filter's step).
+    pub elapsed_us: u32,
+    /// The host's filter state after this reading.
+    pub filter_after: Filter<f32>,
     /// The host's frame of [`frame`] for this estimate, as `protocol::encode` writes it.
     pub frame: Vec<u8, MAX_DEVICE_FRAME_LEN>,
 }

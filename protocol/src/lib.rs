@@ -46,4 +46,4 @@ pub use upload::{UploadAssembler, UploadError, UploadMessages, upload_messages};
 /// Version of this wire format, sent in [`DeviceMessage::Hello`]. Bumped by
 /// any change to the bytes of an existing message or to the set of messages;
 /// peers of different versions exchange only the hellos, whose layout is frozen.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;

@@ -94,7 +94,7 @@ const fn vec(n: usize, item: usize) -> usize {
 const PER_ACTUATOR: usize = vec(MAX_ACTUATORS, F32);
 const WRENCH: usize = 4 * F32;
 const DEFLECTION: usize = 4 * F32;
-const SETTINGS: usize = (TAG + F32) + 4 * F32;
+const SETTINGS: usize = (TAG + F32) + 4 * F32 + BOOL;
 /// `InvalidCalibration(String<64>)`, the longest reason.
 const REFUSE_REASON: usize = TAG + vec(REFUSE_DETAIL_MAX, U8);
 

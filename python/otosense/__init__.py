@@ -22,7 +22,9 @@ defaults where not given:
 - ``lever_mm``: the needle tip's distance beyond the robot's centre, mm;
 - ``admissible_radius_mm``: tip deflection above which the alarm is raised, mm;
 - ``clear_margin_mm``: the alarm falls only with the tip this far inside, mm;
-- ``alarm_z``: the alarm's confidence in standard deviations of the tip.
+- ``alarm_z``: the alarm's confidence in standard deviations of the tip;
+- ``filter``: ``True`` (the default) uses the rows' history, ``False`` gives
+  each row's own estimate (``--filter off``).
 """
 
 from __future__ import annotations
@@ -154,7 +156,7 @@ class Calibration:
     def __repr__(self) -> str:
         return repr(self._core)
 
-    def estimate(self, trial: Table, zero: str = "auto", **settings: Optional[float]) -> pd.DataFrame:
+    def estimate(self, trial: Table, zero: str = "auto", **settings: Union[float, bool, None]) -> pd.DataFrame:
         """Estimates every row of ``trial``: ``otosense estimate``.
 
         ``trial`` has ``t_s`` (s), ``v1_ul``.. (pump volumes, µL) and
@@ -191,7 +193,7 @@ class Calibration:
         frame.attrs["summary"] = summary
         return frame
 
-    def _run(self, columns: _Columns, zero: str, settings: Dict[str, Optional[float]]) -> Any:
+    def _run(self, columns: _Columns, zero: str, settings: Dict[str, Union[float, bool, None]]) -> Any:
         rows = _rows(columns)
         bar = _progress_bar(rows)
         if bar is None:
@@ -238,7 +240,7 @@ def evaluate(
     estimates: Table,
     reference: Table,
     calibration: Union[None, Calibration, str, "os.PathLike[str]"] = None,
-    **settings: Optional[float],
+    **settings: Union[float, bool, None],
 ) -> Dict[str, Any]:
     """Compares estimates with a trial's reference: ``otosense evaluate --json``.
 

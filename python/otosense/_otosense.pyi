@@ -40,6 +40,7 @@ class Calibration:
         admissible_radius_mm: float = ...,
         clear_margin_mm: float = ...,
         alarm_z: float = ...,
+        filter: bool = True,
     ) -> Tuple[List[str], List[npt.NDArray[np.float64]], npt.NDArray[np.uint32], Dict[str, int]]: ...
     def estimate_file(
         self,
@@ -52,6 +53,7 @@ class Calibration:
         admissible_radius_mm: float = ...,
         clear_margin_mm: float = ...,
         alarm_z: float = ...,
+        filter: bool = True,
     ) -> Dict[str, int]: ...
 
 def calibrate(inflation: _Source, loading: _Source, geometry: Optional[str] = None) -> Calibration: ...
@@ -65,5 +67,6 @@ def evaluate_json(
     admissible_radius_mm: float = ...,
     clear_margin_mm: float = ...,
     alarm_z: float = ...,
+    filter: bool = True,
 ) -> str: ...
 def status_names(words: Sequence[int]) -> List[str]: ...

@@ -23,7 +23,7 @@ use otosense::{
     },
     error::Error,
     estimates,
-    flags::SettingsArgs,
+    flags::{SettingsArgs, Switch},
     table::{Column, Table},
 };
 use pyo3::{create_exception, exceptions::PyValueError, prelude::*};
@@ -107,6 +107,7 @@ fn settings(
     admissible_radius_mm: f32,
     clear_margin_mm: f32,
     alarm_z: f32,
+    filter: bool,
 ) -> PyResult<estimator_core::Settings<f32>> {
     let args = SettingsArgs {
         contact_threshold_mn,
@@ -114,6 +115,7 @@ fn settings(
         admissible_radius_mm,
         clear_margin_mm,
         alarm_z,
+        filter: if filter { Switch::On } else { Switch::Off },
     };
     args.settings().map_err(InputError::new_err)
 }
@@ -206,6 +208,7 @@ impl Calibration {
         admissible_radius_mm = DEFAULT_ADMISSIBLE_RADIUS_MM as f32,
         clear_margin_mm = DEFAULT_CLEAR_MARGIN_MM as f32,
         alarm_z = DEFAULT_ALARM_Z as f32,
+        filter = true,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn estimate_columns<'py>(
@@ -219,6 +222,7 @@ impl Calibration {
         admissible_radius_mm: f32,
         clear_margin_mm: f32,
         alarm_z: f32,
+        filter: bool,
     ) -> PyResult<EstimatesOut<'py>> {
         let settings = settings(
             contact_threshold_mn,
@@ -226,6 +230,7 @@ impl Calibration {
             admissible_radius_mm,
             clear_margin_mm,
             alarm_z,
+            filter,
         )?;
         let zero = zero_of(zero)?;
         let table = trial.table(py, "trial")?;
@@ -261,6 +266,7 @@ impl Calibration {
         admissible_radius_mm = DEFAULT_ADMISSIBLE_RADIUS_MM as f32,
         clear_margin_mm = DEFAULT_CLEAR_MARGIN_MM as f32,
         alarm_z = DEFAULT_ALARM_Z as f32,
+        filter = true,
     ))]
     #[allow(clippy::too_many_arguments)]
     fn estimate_file(
@@ -274,6 +280,7 @@ impl Calibration {
         admissible_radius_mm: f32,
         clear_margin_mm: f32,
         alarm_z: f32,
+        filter: bool,
     ) -> PyResult<Py<PyAny>> {
         let settings = settings(
             contact_threshold_mn,
@@ -281,6 +288,7 @@ impl Calibration {
             admissible_radius_mm,
             clear_margin_mm,
             alarm_z,
+            filter,
         )?;
         let zero = zero_of(zero)?;
         let estimator = self.single_precision(py)?;
@@ -338,6 +346,7 @@ fn calibrate(
     admissible_radius_mm = DEFAULT_ADMISSIBLE_RADIUS_MM as f32,
     clear_margin_mm = DEFAULT_CLEAR_MARGIN_MM as f32,
     alarm_z = DEFAULT_ALARM_Z as f32,
+    filter = true,
 ))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_json(
@@ -350,6 +359,7 @@ fn evaluate_json(
     admissible_radius_mm: f32,
     clear_margin_mm: f32,
     alarm_z: f32,
+    filter: bool,
 ) -> PyResult<String> {
     let settings = settings(
         contact_threshold_mn,
@@ -357,6 +367,7 @@ fn evaluate_json(
         admissible_radius_mm,
         clear_margin_mm,
         alarm_z,
+        filter,
     )?;
     let est = estimates.table(py, "estimates")?;
     let refr = reference.table(py, "reference")?;

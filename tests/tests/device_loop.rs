@@ -433,6 +433,7 @@ fn calibration_upload_and_settings() {
             admissible_radius_mm: 1.2,
             clear_margin_mm: 0.1,
             alarm_z: 3.0,
+            filter: true,
         }),
     );
     send(
@@ -443,6 +444,7 @@ fn calibration_upload_and_settings() {
             admissible_radius_mm: 1.2,
             clear_margin_mm: 0.1,
             alarm_z: 3.0,
+            filter: true,
         }),
     );
     send(&host, &HostMessage::Ping { nonce: 42 });

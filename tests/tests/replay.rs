@@ -73,6 +73,7 @@ fn estimate_on_a_recording_reproduces_the_devices_alarm_frame_for_frame() {
         admissible_radius_mm: 1.3,
         clear_margin_mm: 0.1,
         alarm_z: 2.0,
+        filter: true,
     };
     let frames = record(settings, 12);
     let dir = tempfile::tempdir().unwrap();

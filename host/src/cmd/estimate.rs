@@ -13,8 +13,8 @@
 use std::{io::Write, path::Path, time::Instant};
 
 use estimator_core::{
-    AlarmLatch, Calibration, Estimator, MAX_ACTUATORS, Reading, Settings, history,
-    zeroing::AmbientZeroing,
+    AlarmLatch, Calibration, Estimate, Estimator, Filter, MAX_ACTUATORS, Reading, Settings, filter,
+    history, zeroing::AmbientZeroing,
 };
 use protocol::{
     EstimateFrame,
@@ -128,6 +128,8 @@ fn field<'a>(bytes: &'a [u8], ends: &[usize], i: usize) -> &'a [u8] {
 /// One row of a trial: the reading, and the device faults a recording's
 /// `status` cell names (and any status bit this version does not know).
 struct Row {
+    /// The row's time (s).
+    t_s: f64,
     reading: Reading<f32>,
     recorded: Fault,
 }
@@ -153,7 +155,10 @@ fn parse_row(
         let text = field(bytes, ends, i);
         parse_cell::<f32>(text).map_err(|_| malformed(path, line, i, header, text))
     };
-    if cell(cols.t)?.is_none() {
+    let t_text = field(bytes, ends, cols.t);
+    let t_s =
+        parse_cell::<f64>(t_text).map_err(|_| malformed(path, line, cols.t, header, t_text))?;
+    let Some(t_s) = t_s else {
         let message = "empty cell in column 't_s'";
         return Err(Error::input(
             path,
@@ -161,7 +166,7 @@ fn parse_row(
             Some(cols.t as u64 + 1),
             message,
         ));
-    }
+    };
     let mut reading = Reading::default();
     for i in 0..cols.n {
         reading.volumes_ul[i] = cell(cols.v[i])?.unwrap_or(f32::NAN);
@@ -171,7 +176,11 @@ fn parse_row(
         Some(i) => recorded_faults(field(bytes, ends, i), path, Some(line), i)?,
         None => Fault::empty(),
     };
-    Ok(Row { reading, recorded })
+    Ok(Row {
+        t_s,
+        reading,
+        recorded,
+    })
 }
 
 /// The device faults a recording's `status` cell (`text`, in column
@@ -387,7 +396,7 @@ impl<'a> Trial<'a> {
         let input = &mut self.input;
         let totals = std::thread::scope(|scope| {
             let writer = scope.spawn(|| {
-                let mut out = Output::new(tmp.as_file(), output, *settings, from_boot);
+                let mut out = Output::new(tmp.as_file(), output, *settings, from_boot, cols.n);
                 out.write(header_line.as_bytes())?;
                 out.write_in_order(done_rx, credit_tx, &progress)
             });
@@ -465,6 +474,7 @@ fn estimate_chunk(
 ) -> Result<Chunk> {
     let mut out = Vec::with_capacity(work.block.text.len() * 3);
     let mut verdicts = Vec::new();
+    let mut stepped = Vec::new();
     let mut ends = Vec::with_capacity(cols.width);
     let mut history = History::default();
     for (line, bytes) in input::lines(&work.lead, 0) {
@@ -477,8 +487,21 @@ fn estimate_chunk(
     for (line, bytes) in work.block.lines() {
         cut(bytes, &mut ends);
         let row = parse_row(bytes, &ends, cols, header, path, line)?;
-        let (frame, verdict) = estimate_row(estimator, settings, &mut history, &row, cols.n);
-        out.extend_from_slice(field(bytes, &ends, cols.t).trim_ascii());
+        let time = field(bytes, &ends, cols.t).trim_ascii();
+        let estimate = history.step(estimator, settings, &row.reading);
+        if settings.filter {
+            // Filtered, latched and written in order.
+            let start = out.len();
+            out.extend_from_slice(time);
+            stepped.push(Stepped {
+                row,
+                time: start..out.len(),
+                estimate,
+            });
+            continue;
+        }
+        let (frame, verdict) = finish_row(&row, &estimate, cols.n);
+        out.extend_from_slice(time);
         let alarm_at = estimates::push_row(&mut out, &frame, cols.n);
         out.push(b'\n');
         verdicts.push(Verdict {
@@ -489,23 +512,25 @@ fn estimate_chunk(
     Ok(Chunk {
         out,
         verdicts,
+        stepped,
         consumed: work.block.consumed,
     })
 }
 
-/// The core on one row: the estimate with its plausibility flags, as the
+/// A row stepped in parallel, to be filtered, latched and written in order.
+struct Stepped {
+    row: Row,
+    /// Its time cell's text, in the chunk's `out`.
+    time: std::ops::Range<usize>,
+    estimate: Estimate<f32>,
+}
+
+/// A row's estimate (with its plausibility flags, filtered or not) as the
 /// frame the device sends (its alarm still to latch), and the verdict the
 /// latch needs (`alarm_at` 0).
-fn estimate_row(
-    estimator: &Estimator<f32>,
-    settings: &Settings<f32>,
-    history: &mut History,
-    row: &Row,
-    n: usize,
-) -> (EstimateFrame, Verdict) {
-    let e = history.step(estimator, settings, &row.reading);
+fn finish_row(row: &Row, e: &Estimate<f32>, n: usize) -> (EstimateFrame, Verdict) {
     // The alarm is latched afterwards, in order.
-    let frame = EstimateFrame::of_estimate(&row.reading, &e, n, row.recorded, false);
+    let frame = EstimateFrame::of_estimate(&row.reading, e, n, row.recorded, false);
     let verdict = Verdict {
         alarm_at: 0,
         unsafe_or_untrusted: e.alarm || !row.recorded.is_empty(),
@@ -531,15 +556,21 @@ struct Verdict {
 struct Chunk {
     out: Vec<u8>,
     verdicts: Vec<Verdict>,
+    /// With the filter on, the rows to filter, and `out` their times only.
+    stepped: Vec<Stepped>,
     /// How far into the file its piece ends, for progress.
     consumed: u64,
 }
 
-/// The device's alarm latch across the rows, in order, with the totals.
+/// The device's filter and alarm latch across the rows, in order, with
+/// the totals.
 struct Latch {
     latch: AlarmLatch,
     settings: Settings<f32>,
     totals: Summary,
+    filter: Filter<f32>,
+    /// The time of the row before (s).
+    last_t_s: Option<f64>,
 }
 
 impl Latch {
@@ -555,6 +586,20 @@ impl Latch {
             },
             settings,
             totals: Summary::default(),
+            filter: Filter::default(),
+            last_t_s: None,
+        }
+    }
+
+    /// Filters the next row's estimate as the device does, after the step
+    /// and before the latch: a recorded device fault is never smoothed.
+    fn filter(&mut self, row: &Row, e: &mut Estimate<f32>) {
+        let elapsed_us = filter::elapsed_us(self.last_t_s, row.t_s);
+        self.last_t_s = Some(row.t_s);
+        if row.recorded.is_empty() {
+            self.filter.apply(&self.settings, elapsed_us, e);
+        } else {
+            self.filter.reset();
         }
     }
 
@@ -575,6 +620,8 @@ struct Output<'a> {
     out: std::io::BufWriter<&'a std::fs::File>,
     path: &'a Path,
     latch: Latch,
+    /// Number of actuators.
+    n: usize,
 }
 
 impl<'a> Output<'a> {
@@ -584,11 +631,13 @@ impl<'a> Output<'a> {
         path: &'a Path,
         settings: Settings<f32>,
         from_boot: bool,
+        n: usize,
     ) -> Self {
         Self {
             out: std::io::BufWriter::with_capacity(1 << 20, file),
             path,
             latch: Latch::new(settings, from_boot),
+            n,
         }
     }
 
@@ -625,8 +674,26 @@ impl<'a> Output<'a> {
         Ok(self.latch.totals)
     }
 
-    /// The device's latch over the chunk's rows, in order.
+    /// The device's filter and latch over the chunk's rows, in order.
     fn latch_alarms(&mut self, chunk: &mut Chunk) {
+        if !chunk.stepped.is_empty() {
+            let times = std::mem::take(&mut chunk.out);
+            chunk.out.reserve(times.len() * 16);
+            for s in &mut chunk.stepped {
+                self.latch.filter(&s.row, &mut s.estimate);
+                let (frame, verdict) = finish_row(&s.row, &s.estimate, self.n);
+                chunk
+                    .out
+                    .extend_from_slice(times.get(s.time.clone()).unwrap_or_default());
+                let alarm_at = estimates::push_row(&mut chunk.out, &frame, self.n);
+                chunk.out.push(b'\n');
+                let alarm = self.latch.next(&verdict);
+                if let Some(cell) = chunk.out.get_mut(alarm_at) {
+                    *cell = if alarm { b'1' } else { b'0' };
+                }
+            }
+            return;
+        }
         for v in &chunk.verdicts {
             let alarm = self.latch.next(v);
             if let Some(cell) = chunk.out.get_mut(v.alarm_at) {

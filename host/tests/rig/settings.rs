@@ -39,6 +39,7 @@ fn the_device_gets_the_flags_and_unset_ones_at_their_defaults() {
             admissible_radius_mm: 1.45,
             clear_margin_mm: 0.05,
             alarm_z: estimator_core::settings::DEFAULT_ALARM_Z as f32,
+            filter: true,
         }
     );
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -69,6 +69,7 @@ pub fn settings() -> Settings {
         admissible_radius_mm: 1.45,
         clear_margin_mm: 0.1,
         alarm_z: 3.0,
+        filter: true,
     }
 }
 
@@ -264,6 +265,7 @@ pub fn largest_device_messages() -> std::vec::Vec<DeviceMessage> {
                 admissible_radius_mm: BUSY,
                 clear_margin_mm: BUSY,
                 alarm_z: BUSY,
+                filter: true,
             },
             calibration_id: u32::MAX,
             calibration_source: CalibrationSource::Uploaded,
@@ -288,6 +290,7 @@ pub fn largest_host_messages() -> std::vec::Vec<HostMessage> {
             admissible_radius_mm: BUSY,
             clear_margin_mm: BUSY,
             alarm_z: BUSY,
+            filter: true,
         }),
         HostMessage::CalibrationBegin {
             total_len: u32::MAX,

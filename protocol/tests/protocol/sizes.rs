@@ -51,9 +51,9 @@ fn host_maximum_is_a_chunk_of_142_bytes() {
 #[test]
 fn each_variant_at_its_longest_is_as_documented() {
     let device: Vec<usize> = largest_device_messages().iter().map(message_len).collect();
-    assert_eq!(device, [27, 199, 26, 109, 6, 67, 1, 6, 66, 39, 1]);
+    assert_eq!(device, [27, 199, 26, 109, 6, 67, 1, 6, 66, 40, 1]);
     let host: Vec<usize> = largest_host_messages().iter().map(message_len).collect();
-    assert_eq!(host, [1, 6, 1, 1, 22, 11, 136, 1, 1]);
+    assert_eq!(host, [1, 6, 1, 1, 23, 11, 136, 1, 1]);
 }
 
 #[test]

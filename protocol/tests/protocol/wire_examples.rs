@@ -149,7 +149,7 @@ fn hello_layout_is_frozen() {
         calibration_id: 300,
         n_actuators: 6,
     });
-    assert_eq!(postcard_bytes(&hello), "00 03 05 30 2e 31 2e 30 ac 02 06");
+    assert_eq!(postcard_bytes(&hello), "00 04 05 30 2e 31 2e 30 ac 02 06");
     assert_eq!(postcard_bytes(&HostMessage::Hello), "00");
 }
 
@@ -162,11 +162,11 @@ fn state_layout() {
         calibration_source: protocol::CalibrationSource::Uploaded,
         reset_cause: protocol::ResetCause::Watchdog,
     });
-    // 1000 µs, settings (None, 12.5, 1.45, 0.05, 1.6448536), id 300, Uploaded = 2,
+    // 1000 µs, settings (None, 12.5, 1.45, 0.05, 1.6448536, filter on), id 300, Uploaded = 2,
     // Watchdog = 2.
     assert_eq!(
         postcard_bytes(&state),
-        "09 e8 07 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d 90 8a d2 3f ac 02 02 02"
+        "09 e8 07 00 00 00 48 41 9a 99 b9 3f cd cc 4c 3d 90 8a d2 3f 01 ac 02 02 02"
     );
 }
 
@@ -178,10 +178,11 @@ fn settings_layout() {
         admissible_radius_mm: 1.5,
         clear_margin_mm: 0.25,
         alarm_z: 2.5,
+        filter: true,
     };
     assert_eq!(
         postcard_bytes(&HostMessage::SetSettings(s)),
-        "04 00 00 00 48 41 00 00 c0 3f 00 00 80 3e 00 00 20 40"
+        "04 00 00 00 48 41 00 00 c0 3f 00 00 80 3e 00 00 20 40 01"
     );
 }
 

@@ -4,11 +4,11 @@
 //! instead of text. Pieces of rows are estimated in parallel, each after
 //! its lead-in, and latched in order, as the file's are.
 
-use estimator_core::{Estimator, Reading, Settings, history, zeroing::AmbientZeroing};
+use estimator_core::{Estimate, Estimator, Reading, Settings, history, zeroing::AmbientZeroing};
 use protocol::status::Fault;
 use rayon::prelude::*;
 
-use super::{Columns, History, Latch, Row, Summary, Verdict, Zero, estimate_row, recorded_faults};
+use super::{Columns, History, Latch, Row, Summary, Verdict, Zero, finish_row, recorded_faults};
 use crate::{
     error::{Error, Result},
     estimates::{self, Cell},
@@ -75,7 +75,7 @@ pub fn estimate(
         .zip(status_pieces.chunks_mut(PIECES_PER_REPORT))
         .enumerate()
     {
-        let verdicts: Vec<Result<Vec<Verdict>>> = pieces
+        let verdicts: Vec<Result<Stepped>> = pieces
             .par_iter_mut()
             .zip(status.par_iter_mut())
             .enumerate()
@@ -92,7 +92,24 @@ pub fn estimate(
             .collect();
         for (k, piece) in verdicts.into_iter().enumerate() {
             let start = wave * report + k * PIECE_ROWS;
-            for (i, v) in piece?.iter().enumerate() {
+            let verdicts = match piece? {
+                Stepped::Done(verdicts) => verdicts,
+                // The filter runs in order, as on the device.
+                Stepped::Rows(rows) => {
+                    let (columns, status) = (&mut pieces[k], &mut status[k]);
+                    let mut verdicts = Vec::with_capacity(rows.len());
+                    for (i, ((row, mut e), word)) in
+                        rows.into_iter().zip(status.iter_mut()).enumerate()
+                    {
+                        latch.filter(&row, &mut e);
+                        let (frame, verdict) = finish_row(&row, &e, cols.n);
+                        put_row(columns, i, row.t_s, &frame, cols.n, word);
+                        verdicts.push(verdict);
+                    }
+                    verdicts
+                }
+            };
+            for (i, v) in verdicts.iter().enumerate() {
                 let alarm = latch.next(v);
                 if let Some(cell) = pieces[k].get_mut(alarm_at).and_then(|c| c.get_mut(i)) {
                     *cell = f64::from(u8::from(alarm));
@@ -132,7 +149,7 @@ fn zero_ambient(estimator: &mut Estimator<f32>, table: &Table, cols: &Columns) -
 /// Row `r` of the trial, read as the file's `estimate` reads a line.
 fn read_row(table: &Table, cols: &Columns, r: usize) -> Result<Row> {
     let line = table.line(r);
-    if table.cell_as::<f32>(r, cols.t)?.is_none() {
+    let Some(t_s) = table.cell_as::<f64>(r, cols.t)? else {
         let message = "empty cell in column 't_s'";
         return Err(Error::input(
             &table.path,
@@ -140,7 +157,7 @@ fn read_row(table: &Table, cols: &Columns, r: usize) -> Result<Row> {
             Some(cols.t as u64 + 1),
             message,
         ));
-    }
+    };
     let mut reading = Reading::default();
     for i in 0..cols.n {
         reading.volumes_ul[i] = table.cell_as(r, cols.v[i])?.unwrap_or(f32::NAN);
@@ -150,7 +167,49 @@ fn read_row(table: &Table, cols: &Columns, r: usize) -> Result<Row> {
         Some(i) => recorded_faults(table.text(r, i), &table.path, line, i)?,
         None => Fault::empty(),
     };
-    Ok(Row { reading, recorded })
+    Ok(Row {
+        t_s,
+        reading,
+        recorded,
+    })
+}
+
+/// A piece's rows: done (cells and verdicts), or, with the filter on,
+/// stepped only, to be filtered and written in order.
+enum Stepped {
+    Done(Vec<Verdict>),
+    Rows(Vec<(Row, Estimate<f32>)>),
+}
+
+/// Row `i` of a piece's columns (`t_s`, then every estimate column but
+/// `status`, the alarm still to latch) and its status word.
+fn put_row(
+    columns: &mut [&mut [f64]],
+    i: usize,
+    t_s: f64,
+    frame: &protocol::EstimateFrame,
+    n: usize,
+    word: &mut u32,
+) {
+    let mut cells = columns.iter_mut().map(|c| c.get_mut(i));
+    if let Some(Some(cell)) = cells.next() {
+        *cell = t_s;
+    }
+    estimates::cells(frame, n, |c| {
+        let value = match c {
+            Cell::Status(w) => {
+                *word = w;
+                return;
+            }
+            Cell::Contact(c) => c.map_or(f64::NAN, |c| f64::from(u8::from(c))),
+            Cell::Fixed(x, decimals) => estimates::fixed_value(x, decimals),
+            // Latched afterwards, in order.
+            Cell::Alarm(_) => 0.0,
+        };
+        if let Some(Some(cell)) = cells.next() {
+            *cell = value;
+        }
+    });
 }
 
 /// What estimating a piece needs.
@@ -170,46 +229,29 @@ impl Piece<'_> {
         start: usize,
         columns: &mut [&mut [f64]],
         status: &mut [u32],
-    ) -> Result<Vec<Verdict>> {
+    ) -> Result<Stepped> {
         let mut history = History::default();
         for r in start.saturating_sub(history::LEAD_IN)..start {
             if let Ok(row) = read_row(self.table, self.cols, r) {
                 history.step(self.estimator, self.settings, &row.reading);
             }
         }
+        if self.settings.filter {
+            let rows = (start..start + status.len()).map(|r| {
+                let row = read_row(self.table, self.cols, r)?;
+                let e = history.step(self.estimator, self.settings, &row.reading);
+                Ok((row, e))
+            });
+            return rows.collect::<Result<_>>().map(Stepped::Rows);
+        }
         let mut verdicts = Vec::with_capacity(status.len());
         for (i, word) in status.iter_mut().enumerate() {
-            let r = start + i;
-            let row = read_row(self.table, self.cols, r)?;
-            let (frame, verdict) = estimate_row(
-                self.estimator,
-                self.settings,
-                &mut history,
-                &row,
-                self.cols.n,
-            );
-            let t_s = self.table.cell_as::<f64>(r, self.cols.t)?;
-            let mut cells = columns.iter_mut().map(|c| c.get_mut(i));
-            if let Some(Some(cell)) = cells.next() {
-                *cell = t_s.unwrap_or(f64::NAN);
-            }
-            estimates::cells(&frame, self.cols.n, |c| {
-                let value = match c {
-                    Cell::Status(w) => {
-                        *word = w;
-                        return;
-                    }
-                    Cell::Contact(c) => c.map_or(f64::NAN, |c| f64::from(u8::from(c))),
-                    Cell::Fixed(x, decimals) => estimates::fixed_value(x, decimals),
-                    // Latched afterwards, in order.
-                    Cell::Alarm(_) => 0.0,
-                };
-                if let Some(Some(cell)) = cells.next() {
-                    *cell = value;
-                }
-            });
+            let row = read_row(self.table, self.cols, start + i)?;
+            let e = history.step(self.estimator, self.settings, &row.reading);
+            let (frame, verdict) = finish_row(&row, &e, self.cols.n);
+            put_row(columns, i, row.t_s, &frame, self.cols.n, word);
             verdicts.push(verdict);
         }
-        Ok(verdicts)
+        Ok(Stepped::Done(verdicts))
     }
 }
