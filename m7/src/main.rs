@@ -19,7 +19,7 @@ use core::hint::black_box;
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
-use estimator_core::{Calibration, Estimate, Estimator, Reading, Settings};
+use estimator_core::{Calibration, Estimate, Estimator, Filter, Reading, Settings};
 use heapless::{String, Vec};
 use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
 use serde::de::DeserializeOwned;
@@ -197,7 +197,7 @@ fn check_steps(
             say!("mismatch preload {}", vector.label);
             frame_failures += 1;
         }
-        if filter != vector.filter_after {
+        if !same_bits(&filter, &vector.filter_after) {
             say!("mismatch filter {}", vector.label);
             frame_failures += 1;
         }
@@ -240,6 +240,16 @@ fn check_estimate(tally: &mut check::Tally, vector: &StepVector, estimate: &Esti
             vector.host,
             vector.reference
         );
+    }
+}
+
+/// Whether two filter states are the same to the bit (NaN, past the
+/// robot's actuators, equals itself here).
+fn same_bits(a: &Filter<f32>, b: &Filter<f32>) -> bool {
+    let (mut x, mut y) = ([0u8; 256], [0u8; 256]);
+    match (postcard::to_slice(a, &mut x), postcard::to_slice(b, &mut y)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
     }
 }
 
