@@ -50,21 +50,24 @@ pub const MAX_GAP_S: f64 = 0.1;
 /// Quantities filtered: the forces, the wrench and the deflection.
 const QUANTITIES: usize = MAX_ACTUATORS + 8;
 
-/// The two-sided spectral density of the tip's acceleration (mm²/s³).
-/// The tip's motion is taken as random, its power spread evenly over the
-/// band up to [`MOTION_HZ`], over the admissible radius (`σ = r/2`: the
-/// radius at two deviations): its acceleration's variance is then
-/// `σ² (2πf)⁴ / 5`, spread over the band (`q = a²/2f`). A robot that moves
-/// slower is filtered less than it could be, one that moves faster is
-/// caught by the gate; the bound does not depend on it.
+/// The two-sided spectral density `q` of the tip's acceleration (mm²/s³),
+/// the model's white noise. Its motion, white acceleration integrated
+/// twice, has a displacement spectrum `q / (2πf)⁴`, so `2q / (3 (2π)⁴ f³)`
+/// of its variance lies above `f`. The robot moves at [`MOTION_HZ`] at
+/// most: above it, its motion is taken to be no more than the smallest
+/// motion that matters to the alarm, the clear margin `m` (RMS), so
+/// `q = 1.5 (2π)⁴ f³ m²`. A robot that moves slower is filtered less than
+/// it could be; a faster move is a jump the gate passes through; the
+/// bound does not depend on `q`.
 pub fn process_noise<T: Real>(settings: &Settings<T>) -> T {
-    let w = core::f64::consts::TAU * MOTION_HZ;
-    let sd = settings.admissible_radius_mm * T::of(0.5);
-    sd * sd * T::of(w * w * w * w / 5.0 / (2.0 * MOTION_HZ))
+    let w = core::f64::consts::TAU;
+    let m = settings.clear_margin_mm;
+    m * m * T::of(1.5 * w * w * w * w * MOTION_HZ * MOTION_HZ * MOTION_HZ)
 }
 
-/// The velocity's variance when the filter starts (mm²/s²): the same
-/// motion's, `σ² (2πf)² / 3`.
+/// The velocity's variance when the filter starts (mm²/s²): a motion over
+/// the admissible radius (`σ = r/2`) at up to [`MOTION_HZ`], its power
+/// spread evenly over the band, `σ² (2πf)² / 3`.
 fn velocity_prior<T: Real>(settings: &Settings<T>) -> T {
     let w = core::f64::consts::TAU * MOTION_HZ;
     let sd = settings.admissible_radius_mm * T::of(0.5);
