@@ -75,8 +75,8 @@ fn robot_dir(root: &Path, name: &str) -> PathBuf {
 }
 
 const QUANTITIES: [&str; 13] = [
-    "dx_mm", "dy_mm", "thx_deg", "thy_deg", "tip_mm", "f1_mn", "f2_mn", "f3_mn", "fx_mn",
-    "fy_mn", "tx_nmm", "ty_nmm", "f6_mn",
+    "dx_mm", "dy_mm", "thx_deg", "thy_deg", "tip_mm", "f1_mn", "f2_mn", "f3_mn", "fx_mn", "fy_mn",
+    "tx_nmm", "ty_nmm", "f6_mn",
 ];
 
 #[test]
