@@ -22,9 +22,10 @@
 //!
 //! The bound is the tip's covariance after the filter: the systematic part
 //! as the row has it plus the noise part times the filter's variance
-//! factor. That factor holds for white noise; a calibration that has not
-//! measured how the noise is correlated gets none (factor 1: the filtered
-//! centre with the row's width).
+//! factor, the filtered position's variance over the row's (its gain).
+//! That factor is white noise's: the noise part is the calibration's white
+//! noise (from second differences, which see little of a coloured noise;
+//! what they miss is in the held-out offset at rest, systematic here).
 
 use serde::{Deserialize, Serialize};
 
@@ -208,7 +209,16 @@ impl<T: Real> Filter<T> {
             *v += k_rate * i;
         }
         self.covariance = [pp * r / s, pv * r / s, vv - k_rate * pv];
-        self.write(settings, e, noise.tip_systematic_mm2, noise.tip_noise_mm2);
+        // The filtered position's variance over the row's: what white
+        // noise keeps through the filter.
+        let factor = k_value;
+        self.write(
+            settings,
+            e,
+            noise.tip_systematic_mm2,
+            noise.tip_noise_mm2,
+            factor,
+        );
     }
 
     /// Takes the row as it is and starts again from it.
@@ -226,7 +236,14 @@ impl<T: Real> Filter<T> {
     }
 
     /// The filtered values into `e`, with the bound of the filtered tip.
-    fn write(&self, settings: &Settings<T>, e: &mut Estimate<T>, systematic: [T; 3], own: [T; 3]) {
+    fn write(
+        &self,
+        settings: &Settings<T>,
+        e: &mut Estimate<T>,
+        systematic: [T; 3],
+        own: [T; 3],
+        factor: T,
+    ) {
         let x = &self.value;
         let (forces, rest) = x.split_at(MAX_ACTUATORS);
         e.forces_mn.copy_from_slice(forces);
@@ -235,8 +252,6 @@ impl<T: Real> Filter<T> {
         e.deflection = Deflection::of([at(4), at(5), at(6), at(7)]);
         let t = tip_vector_mm(&deflection_vector(x), settings.lever_mm);
         e.tip_mm = (t[0] * t[0] + t[1] * t[1]).root();
-        // Without the noise's correlation measured, no narrowing.
-        let factor = T::one();
         let cov = [
             systematic[0] + factor * own[0],
             systematic[1] + factor * own[1],
