@@ -88,6 +88,8 @@ fn frames_carry_exactly_what_the_core_estimates() {
     let mut core = Estimator::<f32>::new(cal.cast()).unwrap();
     let mut zeroing = AmbientZeroing::default();
     let mut history = History::default();
+    let mut filter = estimator_core::Filter::default();
+    let mut last_us = None;
     for (k, f) in frames.iter().enumerate() {
         assert_eq!(f.seq as usize, k);
         let mut r = Reading::default();
@@ -97,7 +99,15 @@ fn frames_carry_exactly_what_the_core_estimates() {
             let ambient = zeroing.ambient_kpa(core.calibration());
             core.set_ambient_kpa(&ambient);
         }
-        let e = history.step(&core, &Settings::default(), &r);
+        let mut e = history.step(&core, &Settings::default(), &r);
+        // Filtered as the device does, a device fault starting it again.
+        let elapsed_us = last_us.map_or(0, |t: u64| (f.t_us - t) as u32);
+        last_us = Some(f.t_us);
+        if f.status >> 16 == 0 {
+            filter.apply(&Settings::default(), elapsed_us, &mut e);
+        } else {
+            filter.reset();
+        }
         assert_eq!(f.contact, e.contact, "frame {k}");
         assert_eq!(f.status & 0xFFFF, u32::from(e.status.bits()), "frame {k}");
         for (a, b) in f.forces_mn.iter().zip(&e.forces_mn) {
