@@ -31,8 +31,10 @@ pub enum McapEncoding {
     Json,
 }
 
+/// The channels being written: ROS 2 topics (boxed: with the device's
+/// last state they are most of the size) or JSON ones.
 enum Channels {
-    Ros2(Ros2Topics),
+    Ros2(Box<Ros2Topics>),
     Json(JsonChannels),
 }
 
@@ -57,7 +59,7 @@ impl McapLog {
         };
         let mut writer = options.create(out).map_err(mcap_err)?;
         let channels = match encoding {
-            McapEncoding::Ros2 => Channels::Ros2(Ros2Topics::new()),
+            McapEncoding::Ros2 => Channels::Ros2(Box::new(Ros2Topics::new())),
             McapEncoding::Json => {
                 Channels::Json(JsonChannels::create(&mut writer).map_err(mcap_err)?)
             }
