@@ -118,6 +118,7 @@ fn cycles_to_alarm(from_mm: f64, to_mm: f64, seed: u64) -> usize {
 #[test]
 fn a_step_of_the_tip_out_of_the_radius_is_alarmed_within_two_cycles() {
     let radius = Settings::<f64>::default().admissible_radius_mm;
+    let mut latest = 0;
     for seed in 1..=20 {
         // Well inside to well outside, and a smaller step that ends just
         // outside (the radius 1.45 mm).
@@ -127,8 +128,10 @@ fn a_step_of_the_tip_out_of_the_radius_is_alarmed_within_two_cycles() {
                 late < 2,
                 "{from} → {to} mm, seed {seed}: alarm {late} cycles late"
             );
+            latest = latest.max(late);
         }
     }
+    println!("alarmed at most {latest} cycles after the step's own");
 }
 
 #[test]

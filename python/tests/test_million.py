@@ -45,11 +45,12 @@ def test_a_million_rows_from_arrays(cal_file: Path) -> None:
             assert ((a == b) | (np.isnan(a) & np.isnan(b))).all(), c
         else:
             assert (a.astype(str) == b.astype(str)).all(), c
-    # Each row's forces depend on its reading and the few before it only:
-    # every later tile, past those, repeats the first, across the pieces'
-    # joins (the pieces do not line up with the tiles).
+    # Each row's own forces (the filter off: on, they carry the rows'
+    # history without end) depend on its reading and the few before it
+    # only: every later tile, past those, repeats the first, across the
+    # pieces' joins (the pieces do not line up with the tiles).
     lead = 64
-    f = frame["f1_mn"].to_numpy()
+    f = cal.estimate(trial, filter=False)["f1_mn"].to_numpy()
     first = f[lead:n]
     for start in range(n, rows - n, n * 37):
         later = f[start + lead : start + n]
