@@ -580,3 +580,94 @@ fn a_calibration_without_error_model_estimates_but_never_reads_safe() {
         assert_eq!(t.text(r, status), b"no_error_model");
     }
 }
+
+/// The sample's `rot_1` repeated to `rows` rows at 100 Hz, time running
+/// on: a file `estimate` cuts into several pieces.
+fn tiled_trial(dir: &Path, rows: usize) -> PathBuf {
+    let mut text = String::new();
+    let file = std::fs::File::open(sample("rot_1.csv.gz")).unwrap();
+    std::io::Read::read_to_string(&mut flate2::read::GzDecoder::new(file), &mut text).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let body: Vec<&str> = lines.map(|l| l.split_once(',').unwrap().1).collect();
+    let mut out = format!("{header}\n");
+    for (k, row) in body.iter().cycle().take(rows).enumerate() {
+        out.push_str(&format!("{}.{:02},{row}\n", k / 100, k % 100));
+    }
+    write(dir, "tiled.csv", out.as_bytes())
+}
+
+/// What `estimate` must write for `trial`, row by row in order through
+/// the core as the device runs it: the step with its history, the filter
+/// (if on) and the latch.
+fn row_by_row(trial: &Path, filter: bool) -> Vec<u8> {
+    use estimator_core::{AlarmLatch, Filter, History, Reading, Settings, filter::elapsed_us};
+    let calibration = otosense::calibration_file::read(Path::new(&sample("calibration.toml")))
+        .unwrap()
+        .calibration()
+        .cast::<f32>();
+    let estimator = estimator_core::Estimator::new(calibration).unwrap();
+    let settings = Settings::<f32> {
+        filter,
+        ..Settings::default()
+    };
+    let (mut history, mut filtered, mut latch) =
+        (History::default(), Filter::default(), AlarmLatch::lowered());
+    let text = std::fs::read_to_string(trial).unwrap();
+    let mut lines = text.lines();
+    let mut out =
+        format!("t_s,{}\n", otosense::estimates::header_columns(6).join(",")).into_bytes();
+    let _ = lines.next();
+    let mut last_t_s = None;
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let mut r = Reading::default();
+        for i in 0..6 {
+            r.volumes_ul[i] = cells[1 + i].parse::<f32>().unwrap();
+            r.pressures_kpa[i] = cells[7 + i].parse::<f32>().unwrap();
+        }
+        let t_s: f64 = cells[0].parse().unwrap();
+        let mut e = history.step(&estimator, &settings, &r);
+        filtered.apply(&settings, elapsed_us(last_t_s, t_s), &mut e);
+        last_t_s = Some(t_s);
+        let alarm = latch.update(e.alarm, e.tip_mm, &settings);
+        let frame = protocol::EstimateFrame::of_estimate(&r, &e, 6, Default::default(), alarm);
+        out.extend_from_slice(cells[0].as_bytes());
+        otosense::estimates::push_row(&mut out, &frame, 6);
+        out.push(b'\n');
+    }
+    out
+}
+
+#[test]
+fn estimate_in_pieces_is_the_core_row_by_row_with_the_filter_on_and_off() {
+    let dir = tempfile::tempdir().unwrap();
+    // Some 5,000 rows a piece: four pieces and more.
+    let trial = tiled_trial(dir.path(), 20_000);
+    let mut outputs = Vec::new();
+    for filter in [false, true] {
+        let (out, path) = estimate_with(
+            dir.path(),
+            &trial,
+            &[
+                "--zero",
+                "off",
+                "--filter",
+                if filter { "on" } else { "off" },
+            ],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let written = std::fs::read(&path).unwrap();
+        let expected = row_by_row(&trial, filter);
+        assert!(
+            written == expected,
+            "--filter {filter}: not the core's rows"
+        );
+        outputs.push(written);
+    }
+    assert_ne!(outputs[0], outputs[1], "the filter changed nothing");
+}
