@@ -67,6 +67,8 @@ pub struct Errors<T: Real> {
     /// The shared part of `P_int`'s offset at rest (kPa, a deviation):
     /// within `pressure_kpa2`, which the step may count as shared.
     pub shared_kpa: T,
+    /// The white noise's part of `pressure_kpa2` (kPa²).
+    pub noise_kpa2: T,
     /// Variance `P_int` gains while the volume moves: the hysteresis (kPa²).
     pub hysteresis_kpa2: T,
     /// Variance of the force beyond its line in pressure (mN²).
@@ -174,11 +176,11 @@ pub fn errors_at<T: Real>(levels: &[ErrorLevel<T>], volume_ul: T) -> Option<Erro
     let mix = |f: fn(&ErrorLevel<T>) -> T| f(below) + t * (f(above) - f(below));
     let sq = |x: T| x * x;
     let shared_kpa = mix(|l| l.shared_offset_kpa);
+    let noise_kpa2 = sq(mix(|l| l.pressure_noise_kpa));
     Some(Errors {
-        pressure_kpa2: sq(mix(|l| l.pressure_noise_kpa))
-            + sq(mix(|l| l.p_int_residual_kpa))
-            + sq(shared_kpa),
+        pressure_kpa2: noise_kpa2 + sq(mix(|l| l.p_int_residual_kpa)) + sq(shared_kpa),
         shared_kpa,
+        noise_kpa2,
         hysteresis_kpa2: sq(mix(|l| l.hysteresis_kpa)),
         force_mn2: sq(mix(|l| l.force_residual_mn)),
         transmission: sq(mix(|l| l.transmission_sd_mn_per_kpa)),

@@ -19,7 +19,7 @@ use core::hint::black_box;
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
-use estimator_core::{Calibration, Estimate, Estimator, Reading, Settings};
+use estimator_core::{Calibration, Estimate, Estimator, Filter, Reading, Settings};
 use heapless::{String, Vec};
 use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
 use serde::de::DeserializeOwned;
@@ -182,10 +182,23 @@ fn check_steps(
         };
         let reading = vector.reading();
         let mut preload = vector.preload.clone();
-        let estimate = step::step(estimator, &settings, &reading, vector.moving, &mut preload);
+        let mut filter = vector.filter.clone();
+        let estimate = step::step(
+            estimator,
+            &settings,
+            &reading,
+            vector.moving,
+            &mut preload,
+            &mut filter,
+            vector.elapsed_us,
+        );
         check_estimate(&mut tally, &vector, &estimate);
         if preload != vector.preload_after {
             say!("mismatch preload {}", vector.label);
+            frame_failures += 1;
+        }
+        if !same_bits(&filter, &vector.filter_after) {
+            say!("mismatch filter {}", vector.label);
             frame_failures += 1;
         }
         let message = frame(seq as u32, &reading, &estimate, estimator.len());
@@ -230,6 +243,16 @@ fn check_estimate(tally: &mut check::Tally, vector: &StepVector, estimate: &Esti
     }
 }
 
+/// Whether two filter states are the same to the bit (NaN, past the
+/// robot's actuators, equals itself here).
+fn same_bits(a: &Filter<f32>, b: &Filter<f32>) -> bool {
+    let (mut x, mut y) = ([0u8; 256], [0u8; 256]);
+    match (postcard::to_slice(a, &mut x), postcard::to_slice(b, &mut y)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
 /// Whether `message` encodes to the host's frame of `vector`, byte for
 /// byte; prints both if not.
 fn frame_matches(
@@ -263,7 +286,8 @@ fn measure_step(
     // The calls take the state on from each other (ticked, maybe learnt
     // once more): a copy per call would count the copy.
     let mut preload = vector.preload.clone();
-    let moving = vector.moving;
+    let mut filter = vector.filter.clone();
+    let (moving, elapsed_us) = (vector.moving, vector.elapsed_us);
     let mut once = || {
         black_box(step::step(
             black_box(estimator),
@@ -271,6 +295,8 @@ fn measure_step(
             black_box(&reading),
             black_box(moving),
             black_box(&mut preload),
+            black_box(&mut filter),
+            black_box(elapsed_us),
         ));
     };
     let insns = counter
