@@ -118,10 +118,12 @@ pub fn spread<T: Real>(
     let (milli, micro) = (T::of(1e-3), T::of(1e-6));
     let mut deflection = Vector4::zeros();
     let mut tip = [T::zero(); 3];
-    let mut tip_noise = [T::zero(); 3];
+    // The tip's projections, for the noise's part after the loop (kept
+    // apart, the loop's accumulators fit the M7's registers).
+    let mut projected = [(T::zero(), T::zero()); crate::MAX_ACTUATORS];
     // The shared offset's deflection, `v = Σᵢ cᵢ gᵢ` (N in, mm and rad out).
     let mut shared = Vector4::zeros();
-    for (i, (h, e)) in rows.iter().zip(errors).enumerate() {
+    for (i, ((h, e), t)) in rows.iter().zip(errors).zip(&mut projected).enumerate() {
         // N²: the force's own error and the stiffness's through δK u.
         let mut s = e.own_mn2() * micro;
         if in_k & (1 << i) != 0 {
@@ -134,11 +136,15 @@ pub fn spread<T: Real>(
         tip[0] += s * tx * tx;
         tip[1] += s * tx * ty;
         tip[2] += s * ty * ty;
+        *t = (tx, ty);
+        shared += g * (e.shared_mn * milli);
+    }
+    let mut tip_noise = [T::zero(); 3];
+    for (e, &(tx, ty)) in errors.iter().zip(&projected) {
         let n = e.noise_mn2 * micro;
         tip_noise[0] += n * tx * tx;
         tip_noise[1] += n * tx * ty;
         tip_noise[2] += n * ty * ty;
-        shared += g * (e.shared_mn * milli);
     }
     // The shared offset, one rank-one term: `v vᵀ`, and `T v (T v)ᵀ`.
     deflection += shared.component_mul(&shared);
