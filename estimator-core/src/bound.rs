@@ -106,7 +106,7 @@ pub struct Spread<T: Real> {
 /// Carries the actuators' errors through `u = K⁻¹ H f` at the solved `u`;
 /// `in_k` has bit `i` set where actuator `i + 1`'s stiffness is in `K`
 /// (only those bring their stiffness's error).
-#[inline]
+#[inline(always)]
 pub fn spread<T: Real>(
     rows: &[Vector4<T>],
     ldlt: &Ldlt4<T>,

@@ -415,9 +415,11 @@ impl<T: Real> Estimator<T> {
                     let raw = a2 * pressure_kpa2 + p_ext * p_ext * e.transmission + e.force_mn2;
                     // Out of contact the force is 0 whatever the noise:
                     // its variance is all kept as it is.
-                    if touching {
-                        *noise = a2 * e.noise_kpa2;
-                    }
+                    *noise = if touching {
+                        a2 * e.noise_kpa2
+                    } else {
+                        T::zero()
+                    };
                     // At most one per actuator: the capacity holds them all.
                     let _ = errors.push(ActuatorError {
                         force_mn2: bound::force_variance(touching, f_raw, raw),

@@ -146,7 +146,7 @@ impl<T: Real> Filter<T> {
     pub fn apply(&mut self, settings: &Settings<T>, elapsed_us: u32, e: &mut Estimate<T>) {
         let dt_s = T::of(f64::from(elapsed_us) * 1e-6);
         let y = quantities(e);
-        let Some(noise) = e.noise.filter(|_| {
+        let Some(noise) = e.noise.as_ref().filter(|_| {
             settings.filter
                 && self.primed
                 && e.status.is_empty()
@@ -155,13 +155,13 @@ impl<T: Real> Filter<T> {
                 && dt_s > T::zero()
                 && dt_s <= T::of(MAX_GAP_S)
         }) else {
-            return self.restart(settings, e, y);
+            return self.restart(settings, e, &y);
         };
         let [xx, xy, yy] = noise.tip_noise_mm2;
         // The tip's noise per axis: the gain's measurement noise.
         let r = (xx + yy) * T::of(0.5);
         if !(r > T::zero()) {
-            return self.restart(settings, e, y);
+            return self.restart(settings, e, &y);
         }
         let q = process_noise(settings);
         let [pp, pv, vv] = self.covariance;
@@ -196,7 +196,7 @@ impl<T: Real> Filter<T> {
         let d2 = dx * dx + dy * dy;
         let along = dx * dx * xx + T::of(2.0) * dx * dy * xy + dy * dy * yy;
         if force_jump || d2 * d2 > gate2 * along {
-            return self.restart(settings, e, y);
+            return self.restart(settings, e, &y);
         }
         for (((x, v), &p), &i) in self
             .value
@@ -222,8 +222,8 @@ impl<T: Real> Filter<T> {
     }
 
     /// Takes the row as it is and starts again from it.
-    fn restart(&mut self, settings: &Settings<T>, e: &Estimate<T>, y: [T; QUANTITIES]) {
-        self.value = y;
+    fn restart(&mut self, settings: &Settings<T>, e: &Estimate<T>, y: &[T; QUANTITIES]) {
+        self.value = *y;
         self.rate = [T::zero(); QUANTITIES];
         self.contact = e.contact;
         self.primed = false;
