@@ -49,15 +49,17 @@ enum Fixed {
     Rounded { negative: bool, magnitude: u64 },
 }
 
-/// 10 to the power of each number of decimals written, exact.
-const POW10: [f64; 6] = [1.0, 10.0, 100.0, 1e3, 1e4, 1e5];
+/// Most decimals a cell is written with (more are written as this many):
+/// finer than an `f32` resolves at any magnitude a cell holds, and few
+/// enough that every digit after the point is in one 8-digit word.
+pub const MAX_DECIMALS: u32 = 7;
 
-/// 10^`decimals` (a table lookup on the hot path; exact either way).
+/// 10 to the power of each number of decimals written, exact.
+const POW10: [f64; MAX_DECIMALS as usize + 1] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7];
+
+/// 10^`decimals`, as many as written.
 fn pow10(decimals: u32) -> f64 {
-    POW10
-        .get(decimals as usize)
-        .copied()
-        .unwrap_or_else(|| 10f64.powi(decimals as i32))
+    POW10.get(decimals as usize).copied().unwrap_or(1e7)
 }
 
 fn rounded(x: f64, decimals: u32) -> Fixed {
@@ -92,69 +94,105 @@ pub fn fixed_value(x: f64, decimals: u32) -> f64 {
     }
 }
 
-/// Appends `x` with `decimals` places; nothing (an empty cell) if not finite.
-/// Rounds half away from zero through integers: one `itoa` per cell and no
-/// library call for the rounding, on the hottest path of `estimate`. The
-/// cell is grown to its length at once by a fixed-size copy of zeros and
-/// its digits put in place, where appending its pieces cost a call each.
+/// Appends `x` with `decimals` places (at most [`MAX_DECIMALS`]); nothing
+/// (an empty cell) if not finite. Rounds half away from zero through
+/// integers, on the hottest path of `estimate` (some 24 cells a row): the
+/// digits are made in one word without a loop and the cell stored whole.
 pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
-    /// More zeros than any cell of a quantity's decimals (sign, 16 digits,
-    /// point, 5 places) needs.
-    const ZEROS: [u8; 32] = [b'0'; 32];
-    let (negative, magnitude) = match rounded(x, decimals) {
-        Fixed::Empty => return,
-        Fixed::Plain(x) => {
-            out.extend_from_slice(format!("{x}").as_bytes());
-            return;
+    let d = decimals.min(MAX_DECIMALS) as usize;
+    match rounded(x, decimals) {
+        Fixed::Empty => {}
+        Fixed::Plain(x) => push_plain(out, x),
+        Fixed::Rounded {
+            negative,
+            magnitude,
+        } if magnitude < WORD => {
+            let digits = eight_digits(magnitude as u32);
+            let whole = significant(digits).saturating_sub(d).max(1);
+            push_digits(out, negative, digits, whole, d);
         }
         Fixed::Rounded {
             negative,
             magnitude,
-        } => (negative, magnitude),
-    };
-    let mut buf = itoa::Buffer::new();
-    let digits = buf.format(magnitude).as_bytes();
-    let d = decimals as usize;
-    // At least one digit before the point.
-    let whole = digits.len().saturating_sub(d).max(1);
-    let len = usize::from(negative) + whole + if d > 0 { d + 1 } else { 0 };
-    let start = out.len();
-    if len <= ZEROS.len() {
-        out.extend_from_slice(&ZEROS);
-        out.truncate(start + len);
-    } else {
-        out.resize(start + len, b'0');
+        } => push_long(out, negative, magnitude, d),
     }
-    lay_out(
-        out.get_mut(start..).unwrap_or_default(),
-        negative,
-        digits,
-        d,
-    );
 }
 
-/// Writes a fixed-decimal cell into `cell`, of its exact length and all
-/// `0`s: the sign, and `digits` with the point `d` places from the right,
-/// the zeros before them left as they are.
-fn lay_out(cell: &mut [u8], negative: bool, digits: &[u8], d: usize) {
-    let mut from_right = digits.iter().rev();
-    let mut slots = cell.iter_mut().rev();
-    for slot in slots.by_ref().take(d) {
-        if let Some(&digit) = from_right.next() {
-            *slot = digit;
+/// A number past the integer rounding, as Rust prints it.
+#[cold]
+fn push_plain(out: &mut Vec<u8>, x: f64) {
+    // Writing into a Vec cannot fail.
+    let _ = std::io::Write::write_fmt(out, format_args!("{x}"));
+}
+
+/// The integers whose digits fill one word.
+const WORD: u64 = 100_000_000;
+
+/// `magnitude` (from [`WORD`] to 10^16) units of 10^-`d`: more digits than
+/// any `d` (at most [`MAX_DECIMALS`]), so the word of its last eight holds
+/// the whole fraction and follows the digits of the words above it in full.
+#[cold]
+fn push_long(out: &mut Vec<u8>, negative: bool, magnitude: u64, d: usize) {
+    let high = eight_digits((magnitude / WORD) as u32);
+    push_digits(out, negative, high, significant(high), 0);
+    let low = eight_digits((magnitude % WORD) as u32);
+    push_digits(out, false, low, 8 - d, d);
+}
+
+/// How many of a word's digits are significant (0 for 0): its leading
+/// `0`s are the zero bytes after `^ "00000000"`, the first in the lowest.
+fn significant(digits: u64) -> usize {
+    8 - (digits ^ ZEROS).trailing_zeros() as usize / 8
+}
+
+/// Eight ASCII `0`s in a word.
+const ZEROS: u64 = u64::from_le_bytes([b'0'; 8]);
+
+/// Appends the sign if `negative`, then the last `whole + d` of the word's
+/// `digits` with a point before the last `d` (none for `d` 0); `whole + d`
+/// is at most 8. The cell grows by a fixed size, the digits before the
+/// point and those after are stored in a word each at their places (the
+/// second over the first's tail), and it is cut to length.
+fn push_digits(out: &mut Vec<u8>, negative: bool, digits: u64, whole: usize, d: usize) {
+    /// Room for a sign, a word, the point and a word.
+    const ROOM: usize = 18;
+    let sign = usize::from(negative);
+    let point = sign + whole;
+    // The first digit is the lowest byte: drop those before the cell's.
+    let before_point = digits >> (8 * (8 - d - whole));
+    // For `d` 0 the shift wraps to none, and what is stored after the point
+    // is cut.
+    let after_point = digits.wrapping_shr(8 * (8 - d) as u32);
+    let start = out.len();
+    out.extend_from_slice(&[0; ROOM]);
+    if let Some(cell) = out.get_mut(start..) {
+        if let Some(at) = cell.get_mut(sign..sign + 8) {
+            at.copy_from_slice(&before_point.to_le_bytes());
+        }
+        if let Some(at) = cell.get_mut(point) {
+            *at = b'.';
+        }
+        if let Some(at) = cell.get_mut(point + 1..point + 9) {
+            at.copy_from_slice(&after_point.to_le_bytes());
+        }
+        if negative && let Some(at) = cell.first_mut() {
+            *at = b'-';
         }
     }
-    if d > 0
-        && let Some(point) = slots.next()
-    {
-        *point = b'.';
-    }
-    for (slot, &digit) in slots.by_ref().zip(from_right) {
-        *slot = digit;
-    }
-    if negative && let Some(sign) = cell.first_mut() {
-        *sign = b'-';
-    }
+    out.truncate(start + point + if d > 0 { d + 1 } else { 0 });
+}
+
+/// The 8 decimal digits of `x` (below 10^8) as ASCII, the first in the
+/// lowest byte: split into halves, quarters and digits in the lanes of one
+/// word, each division a multiply and shift exact over its lane's range
+/// (x·5243 >> 19 is x/100 below 43,699; x·103 >> 10 is x/10 below 179).
+fn eight_digits(x: u32) -> u64 {
+    let halves = u64::from(x / 10_000) | (u64::from(x % 10_000) << 32);
+    let hundreds = ((halves * 5243) >> 19) & 0x0000_007f_0000_007f;
+    let quarters = hundreds | ((halves - hundreds * 100) << 16);
+    let tens = ((quarters * 103) >> 10) & 0x000f_000f_000f_000f;
+    let digits = tens | ((quarters - tens * 10) << 8);
+    digits | ZEROS
 }
 
 /// The `status` cell: `ok`, or the names of the bits of a status word
@@ -302,6 +340,152 @@ mod tests {
                 }
             }
             x *= 1.37;
+        }
+    }
+
+    /// The formatter this one replaced, kept here only to prove the new
+    /// one writes the same bytes.
+    mod old {
+        const POW10: [f64; 6] = [1.0, 10.0, 100.0, 1e3, 1e4, 1e5];
+
+        fn pow10(decimals: u32) -> f64 {
+            POW10
+                .get(decimals as usize)
+                .copied()
+                .unwrap_or_else(|| 10f64.powi(decimals as i32))
+        }
+
+        pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
+            const ZEROS: [u8; 32] = [b'0'; 32];
+            if !x.is_finite() {
+                return;
+            }
+            let scaled = x * pow10(decimals);
+            if scaled.abs() >= 9.0e15 {
+                out.extend_from_slice(format!("{x}").as_bytes());
+                return;
+            }
+            let magnitude = (scaled.abs() + 0.5) as u64;
+            let negative = scaled < 0.0 && magnitude > 0;
+            let mut buf = itoa::Buffer::new();
+            let digits = buf.format(magnitude).as_bytes();
+            let d = decimals as usize;
+            let whole = digits.len().saturating_sub(d).max(1);
+            let len = usize::from(negative) + whole + if d > 0 { d + 1 } else { 0 };
+            let start = out.len();
+            if len <= ZEROS.len() {
+                out.extend_from_slice(&ZEROS);
+                out.truncate(start + len);
+            } else {
+                out.resize(start + len, b'0');
+            }
+            lay_out(
+                out.get_mut(start..).unwrap_or_default(),
+                negative,
+                digits,
+                d,
+            );
+        }
+
+        fn lay_out(cell: &mut [u8], negative: bool, digits: &[u8], d: usize) {
+            let mut from_right = digits.iter().rev();
+            let mut slots = cell.iter_mut().rev();
+            for slot in slots.by_ref().take(d) {
+                if let Some(&digit) = from_right.next() {
+                    *slot = digit;
+                }
+            }
+            if d > 0
+                && let Some(point) = slots.next()
+            {
+                *point = b'.';
+            }
+            for (slot, &digit) in slots.by_ref().zip(from_right) {
+                *slot = digit;
+            }
+            if negative && let Some(sign) = cell.first_mut() {
+                *sign = b'-';
+            }
+        }
+    }
+
+    #[test]
+    fn the_new_formatter_writes_the_old_ones_bytes() {
+        let (mut new, mut old) = (Vec::new(), Vec::new());
+        let mut check = |x: f64, d: u32| {
+            new.clear();
+            old.clear();
+            push_fixed(&mut new, x, d);
+            old::push_fixed(&mut old, x, d);
+            assert_eq!(
+                String::from_utf8_lossy(&new),
+                String::from_utf8_lossy(&old),
+                "{x:e} ({:#x}) to {d} places",
+                x.to_bits()
+            );
+        };
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        // Every kind of f32 (the estimates' cells): random bit patterns.
+        for _ in 0..20_000_000 {
+            let x = f64::from(f32::from_bits(next() as u32));
+            for d in [0, 3, 4, 5, 6] {
+                check(x, d);
+            }
+            check(x, (next() % 8) as u32);
+        }
+        // f32s of the magnitudes cells have.
+        for _ in 0..20_000_000 {
+            let bits = next();
+            let exponent = (bits % 60) as i32 - 30;
+            let x = (bits >> 8) as f64 / (1u64 << 56) as f64 * 2f64.powi(exponent);
+            let x = f64::from(x as f32) * if bits & 1 == 0 { 1.0 } else { -1.0 };
+            check(x, 3 + (bits >> 1) as u32 % 3);
+        }
+        // Around every rounding tie of small integers, a few f32 ulps either side.
+        for d in [0u32, 3, 4, 5, 6] {
+            for k in 0..200_000u64 {
+                let tie = (k as f64 + 0.5) / 10f64.powi(d as i32);
+                let mid = tie as f32;
+                let mut below = mid;
+                let mut above = mid;
+                for _ in 0..4 {
+                    for x in [below, above] {
+                        check(f64::from(x), d);
+                        check(-f64::from(x), d);
+                    }
+                    below = below.next_down();
+                    above = above.next_up();
+                }
+                check(tie, d);
+                check(-tie, d);
+            }
+        }
+        // f64s (the live log's seconds) of every size up to the bound and past it.
+        for _ in 0..20_000_000 {
+            let bits = next();
+            let exponent = (bits % 140) as i32 - 80;
+            let x = (bits >> 11) as f64 / (1u64 << 53) as f64 * 2f64.powi(exponent);
+            check(x, (bits >> 1) as u32 % 8);
+        }
+        for x in [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            9e15,
+            8.999_999_999_999_999e15,
+            1e300,
+        ] {
+            for d in 0..8 {
+                check(x, d);
+                check(-x, d);
+                check(x / 10f64.powi(d as i32), d);
+            }
         }
     }
 
