@@ -70,7 +70,8 @@ fn rounded(x: f64, decimals: u32) -> Fixed {
     if scaled.abs() >= 9.0e15 {
         return Fixed::Plain(x);
     }
-    let magnitude = (scaled.abs() + 0.5) as u64;
+    // Below 2^63: the signed conversion, cheaper, truncates alike.
+    let magnitude = (scaled.abs() + 0.5) as i64 as u64;
     Fixed::Rounded {
         negative: scaled < 0.0 && magnitude > 0,
         magnitude,
@@ -99,22 +100,31 @@ pub fn fixed_value(x: f64, decimals: u32) -> f64 {
 /// integers, on the hottest path of `estimate` (some 24 cells a row): the
 /// digits are made in one word without a loop and the cell stored whole.
 pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
+    push_cell(out, false, x, decimals);
+}
+
+/// [`push_fixed`], after a comma if `comma` (stored with the cell).
+fn push_cell(out: &mut Vec<u8>, comma: bool, x: f64, decimals: u32) {
     let d = decimals.min(MAX_DECIMALS) as usize;
     match rounded(x, decimals) {
-        Fixed::Empty => {}
-        Fixed::Plain(x) => push_plain(out, x),
         Fixed::Rounded {
             negative,
             magnitude,
         } if magnitude < WORD => {
             let digits = eight_digits(magnitude as u32);
             let whole = significant(digits).saturating_sub(d).max(1);
-            push_digits(out, negative, digits, whole, d);
+            push_digits(out, comma, negative, digits, whole, d);
         }
         Fixed::Rounded {
             negative,
             magnitude,
-        } => push_long(out, negative, magnitude, d),
+        } => push_long(out, comma, negative, magnitude, d),
+        Fixed::Empty | Fixed::Plain(_) if comma => {
+            out.push(b',');
+            push_cell(out, false, x, decimals);
+        }
+        Fixed::Empty => {}
+        Fixed::Plain(x) => push_plain(out, x),
     }
 }
 
@@ -132,11 +142,11 @@ const WORD: u64 = 100_000_000;
 /// any `d` (at most [`MAX_DECIMALS`]), so the word of its last eight holds
 /// the whole fraction and follows the digits of the words above it in full.
 #[cold]
-fn push_long(out: &mut Vec<u8>, negative: bool, magnitude: u64, d: usize) {
+fn push_long(out: &mut Vec<u8>, comma: bool, negative: bool, magnitude: u64, d: usize) {
     let high = eight_digits((magnitude / WORD) as u32);
-    push_digits(out, negative, high, significant(high), 0);
+    push_digits(out, comma, negative, high, significant(high), 0);
     let low = eight_digits((magnitude % WORD) as u32);
-    push_digits(out, false, low, 8 - d, d);
+    push_digits(out, false, false, low, 8 - d, d);
 }
 
 /// How many of a word's digits are significant (0 for 0): its leading
@@ -148,16 +158,26 @@ fn significant(digits: u64) -> usize {
 /// Eight ASCII `0`s in a word.
 const ZEROS: u64 = u64::from_le_bytes([b'0'; 8]);
 
-/// Appends the sign if `negative`, then the last `whole + d` of the word's
-/// `digits` with a point before the last `d` (none for `d` 0); `whole + d`
-/// is at most 8. The cell grows by a fixed size, the digits before the
-/// point and those after are stored in a word each at their places (the
-/// second over the first's tail), and it is cut to length.
-fn push_digits(out: &mut Vec<u8>, negative: bool, digits: u64, whole: usize, d: usize) {
-    /// Room for a sign, a word, the point and a word.
-    const ROOM: usize = 18;
-    let sign = usize::from(negative);
-    let point = sign + whole;
+/// Appends a comma if `comma`, the sign if `negative`, then the last
+/// `whole + d` of the word's `digits` with a point before the last `d`
+/// (none for `d` 0); `whole + d` is at most 8. The cell grows by a fixed
+/// size, its pieces are stored at their places, each over what an earlier
+/// one left past its own (the comma, the digits before the point, the
+/// point, those after it, the sign), and it is cut to length.
+fn push_digits(
+    out: &mut Vec<u8>,
+    comma: bool,
+    negative: bool,
+    digits: u64,
+    whole: usize,
+    d: usize,
+) {
+    /// Room for a comma, a sign, a word, the point and a word.
+    const ROOM: usize = 19;
+    let lead = usize::from(comma);
+    let first = lead + usize::from(negative);
+    // At most 10, which the compiler then knows.
+    let point = (first + whole).min(10);
     // The first digit is the lowest byte: drop those before the cell's.
     let before_point = digits >> (8 * (8 - d - whole));
     // For `d` 0 the shift wraps to none, and what is stored after the point
@@ -165,17 +185,17 @@ fn push_digits(out: &mut Vec<u8>, negative: bool, digits: u64, whole: usize, d: 
     let after_point = digits.wrapping_shr(8 * (8 - d) as u32);
     let start = out.len();
     out.extend_from_slice(&[0; ROOM]);
-    if let Some(cell) = out.get_mut(start..) {
-        if let Some(at) = cell.get_mut(sign..sign + 8) {
+    let cell: Option<&mut [u8; ROOM]> = out.get_mut(start..).and_then(|c| c.try_into().ok());
+    if let Some(cell) = cell {
+        cell[0] = b',';
+        if let Some(at) = cell.get_mut(first..first + 8) {
             at.copy_from_slice(&before_point.to_le_bytes());
         }
-        if let Some(at) = cell.get_mut(point) {
-            *at = b'.';
-        }
+        cell[point] = b'.';
         if let Some(at) = cell.get_mut(point + 1..point + 9) {
             at.copy_from_slice(&after_point.to_le_bytes());
         }
-        if negative && let Some(at) = cell.first_mut() {
+        if negative && let Some(at) = cell.get_mut(lead) {
             *at = b'-';
         }
     }
@@ -252,17 +272,20 @@ pub fn cells(frame: &EstimateFrame, n: usize, mut cell: impl FnMut(Cell)) {
 /// so that a latch applied later (offline `estimate`) can set it.
 pub fn push_row(out: &mut Vec<u8>, frame: &EstimateFrame, n: usize) -> usize {
     let mut alarm_at = 0;
-    cells(frame, n, |cell| {
-        out.push(b',');
-        match cell {
-            Cell::Contact(None) => {}
-            Cell::Contact(Some(c)) => out.push(digit(c)),
-            Cell::Alarm(a) => {
-                alarm_at = out.len();
-                out.push(digit(a));
-            }
-            Cell::Fixed(x, decimals) => push_fixed(out, x, decimals),
-            Cell::Status(word) => push_status(out, word),
+    cells(frame, n, |cell| match cell {
+        Cell::Fixed(x, decimals) => push_cell(out, true, x, decimals),
+        Cell::Contact(c) => {
+            out.push(b',');
+            out.extend(c.map(digit));
+        }
+        Cell::Alarm(a) => {
+            out.push(b',');
+            alarm_at = out.len();
+            out.push(digit(a));
+        }
+        Cell::Status(word) => {
+            out.push(b',');
+            push_status(out, word);
         }
     });
     alarm_at
@@ -365,7 +388,8 @@ mod tests {
                 out.extend_from_slice(format!("{x}").as_bytes());
                 return;
             }
-            let magnitude = (scaled.abs() + 0.5) as u64;
+            // Below 2^63: the signed conversion, cheaper, truncates alike.
+            let magnitude = (scaled.abs() + 0.5) as i64 as u64;
             let negative = scaled < 0.0 && magnitude > 0;
             let mut buf = itoa::Buffer::new();
             let digits = buf.format(magnitude).as_bytes();
@@ -423,6 +447,11 @@ mod tests {
                 "{x:e} ({:#x}) to {d} places",
                 x.to_bits()
             );
+            // After a comma, as a row's cells are.
+            new.clear();
+            push_cell(&mut new, true, x, d);
+            assert_eq!(new.first(), Some(&b','));
+            assert_eq!(new.get(1..), Some(&old[..]), "{x:e} after a comma");
         };
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = move || {
