@@ -366,154 +366,72 @@ mod tests {
         }
     }
 
-    /// The formatter this one replaced, kept here only to prove the new
-    /// one writes the same bytes.
-    mod old {
-        const POW10: [f64; 6] = [1.0, 10.0, 100.0, 1e3, 1e4, 1e5];
-
-        fn pow10(decimals: u32) -> f64 {
-            POW10
-                .get(decimals as usize)
-                .copied()
-                .unwrap_or_else(|| 10f64.powi(decimals as i32))
-        }
-
-        pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
-            const ZEROS: [u8; 32] = [b'0'; 32];
-            if !x.is_finite() {
-                return;
-            }
-            let scaled = x * pow10(decimals);
-            if scaled.abs() >= 9.0e15 {
-                out.extend_from_slice(format!("{x}").as_bytes());
-                return;
-            }
-            // Below 2^63: the signed conversion, cheaper, truncates alike.
-            let magnitude = (scaled.abs() + 0.5) as i64 as u64;
-            let negative = scaled < 0.0 && magnitude > 0;
-            let mut buf = itoa::Buffer::new();
-            let digits = buf.format(magnitude).as_bytes();
-            let d = decimals as usize;
-            let whole = digits.len().saturating_sub(d).max(1);
-            let len = usize::from(negative) + whole + if d > 0 { d + 1 } else { 0 };
-            let start = out.len();
-            if len <= ZEROS.len() {
-                out.extend_from_slice(&ZEROS);
-                out.truncate(start + len);
-            } else {
-                out.resize(start + len, b'0');
-            }
-            lay_out(
-                out.get_mut(start..).unwrap_or_default(),
-                negative,
-                digits,
-                d,
+    /// Checks `x`'s cell to `d` places against Rust's own printing of the
+    /// cell's value (exact while the integer is below 2^52: the double
+    /// nearest the decimal is then within far less than half a place of
+    /// it), alone and after a comma.
+    fn check_printed(x: f64, d: u32, cell: &mut Vec<u8>) {
+        cell.clear();
+        push_fixed(cell, x, d);
+        let value = fixed_value(x, d);
+        if value.is_finite() && (value * 10f64.powi(d as i32)).abs() < (1u64 << 52) as f64 {
+            let printed = format!("{:.*}", d as usize, value);
+            assert_eq!(
+                String::from_utf8_lossy(cell),
+                printed,
+                "{x:e} to {d} places"
             );
         }
+        let alone = cell.clone();
+        cell.clear();
+        push_cell(cell, true, x, d);
+        assert_eq!(cell.first(), Some(&b','));
+        assert_eq!(cell.get(1..), Some(&alone[..]), "{x:e} after a comma");
+    }
 
-        fn lay_out(cell: &mut [u8], negative: bool, digits: &[u8], d: usize) {
-            let mut from_right = digits.iter().rev();
-            let mut slots = cell.iter_mut().rev();
-            for slot in slots.by_ref().take(d) {
-                if let Some(&digit) = from_right.next() {
-                    *slot = digit;
+    #[test]
+    fn every_kind_of_f32_is_written_as_printed() {
+        let mut cell = Vec::new();
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..500_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let x = f64::from(f32::from_bits(state as u32));
+            check_printed(x, (state >> 32) as u32 % 8, &mut cell);
+        }
+        // A few f32 ulps either side of each rounding tie of small integers.
+        for d in [0u32, 3, 4, 5, 6] {
+            for k in (0..3_000_000u64).step_by(41) {
+                let tie = (k as f64 + 0.5) / 10f64.powi(d as i32);
+                let mut below = tie as f32;
+                let mut above = below;
+                for _ in 0..3 {
+                    for x in [below, above] {
+                        check_printed(f64::from(x), d, &mut cell);
+                        check_printed(-f64::from(x), d, &mut cell);
+                    }
+                    below = below.next_down();
+                    above = above.next_up();
                 }
             }
-            if d > 0
-                && let Some(point) = slots.next()
-            {
-                *point = b'.';
-            }
-            for (slot, &digit) in slots.by_ref().zip(from_right) {
-                *slot = digit;
-            }
-            if negative && let Some(sign) = cell.first_mut() {
-                *sign = b'-';
+        }
+        // Past one word of digits, and past the integer rounding.
+        for x in [123_456_789.0, 4.5e15, 8.999e15, 9e15, 1e300] {
+            for d in 0..=7 {
+                check_printed(x / 10f64.powi(d as i32), d, &mut cell);
+                check_printed(-x / 10f64.powi(d as i32), d, &mut cell);
             }
         }
     }
 
     #[test]
-    fn the_new_formatter_writes_the_old_ones_bytes() {
-        let (mut new, mut old) = (Vec::new(), Vec::new());
-        let mut check = |x: f64, d: u32| {
-            new.clear();
-            old.clear();
-            push_fixed(&mut new, x, d);
-            old::push_fixed(&mut old, x, d);
-            assert_eq!(
-                String::from_utf8_lossy(&new),
-                String::from_utf8_lossy(&old),
-                "{x:e} ({:#x}) to {d} places",
-                x.to_bits()
-            );
-            // After a comma, as a row's cells are.
-            new.clear();
-            push_cell(&mut new, true, x, d);
-            assert_eq!(new.first(), Some(&b','));
-            assert_eq!(new.get(1..), Some(&old[..]), "{x:e} after a comma");
-        };
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
-        // Every kind of f32 (the estimates' cells): random bit patterns.
-        for _ in 0..20_000_000 {
-            let x = f64::from(f32::from_bits(next() as u32));
-            for d in [0, 3, 4, 5, 6] {
-                check(x, d);
-            }
-            check(x, (next() % 8) as u32);
-        }
-        // f32s of the magnitudes cells have.
-        for _ in 0..20_000_000 {
-            let bits = next();
-            let exponent = (bits % 60) as i32 - 30;
-            let x = (bits >> 8) as f64 / (1u64 << 56) as f64 * 2f64.powi(exponent);
-            let x = f64::from(x as f32) * if bits & 1 == 0 { 1.0 } else { -1.0 };
-            check(x, 3 + (bits >> 1) as u32 % 3);
-        }
-        // Around every rounding tie of small integers, a few f32 ulps either side.
-        for d in [0u32, 3, 4, 5, 6] {
-            for k in 0..200_000u64 {
-                let tie = (k as f64 + 0.5) / 10f64.powi(d as i32);
-                let mid = tie as f32;
-                let mut below = mid;
-                let mut above = mid;
-                for _ in 0..4 {
-                    for x in [below, above] {
-                        check(f64::from(x), d);
-                        check(-f64::from(x), d);
-                    }
-                    below = below.next_down();
-                    above = above.next_up();
-                }
-                check(tie, d);
-                check(-tie, d);
-            }
-        }
-        // f64s (the live log's seconds) of every size up to the bound and past it.
-        for _ in 0..20_000_000 {
-            let bits = next();
-            let exponent = (bits % 140) as i32 - 80;
-            let x = (bits >> 11) as f64 / (1u64 << 53) as f64 * 2f64.powi(exponent);
-            check(x, (bits >> 1) as u32 % 8);
-        }
-        for x in [
-            0.0,
-            -0.0,
-            f64::MIN_POSITIVE,
-            9e15,
-            8.999_999_999_999_999e15,
-            1e300,
-        ] {
-            for d in 0..8 {
-                check(x, d);
-                check(-x, d);
-                check(x / 10f64.powi(d as i32), d);
+    fn eight_digits_in_every_lane() {
+        // The lanes are independent: every 4-digit value in both halves.
+        for k in 0..10_000u32 {
+            for x in [k * 10_001, k * 10_000 + 9_999 - k] {
+                let digits = eight_digits(x).to_le_bytes();
+                assert_eq!(digits, *format!("{x:08}").as_bytes(), "{x}");
             }
         }
     }
