@@ -49,15 +49,17 @@ enum Fixed {
     Rounded { negative: bool, magnitude: u64 },
 }
 
-/// 10 to the power of each number of decimals written, exact.
-const POW10: [f64; 6] = [1.0, 10.0, 100.0, 1e3, 1e4, 1e5];
+/// Most decimals a cell is written with (more are written as this many):
+/// finer than an `f32` resolves at any magnitude a cell holds, and few
+/// enough that every digit after the point is in one 8-digit word.
+pub const MAX_DECIMALS: u32 = 7;
 
-/// 10^`decimals` (a table lookup on the hot path; exact either way).
+/// 10 to the power of each number of decimals written, exact.
+const POW10: [f64; MAX_DECIMALS as usize + 1] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7];
+
+/// 10^`decimals`, as many as written.
 fn pow10(decimals: u32) -> f64 {
-    POW10
-        .get(decimals as usize)
-        .copied()
-        .unwrap_or_else(|| 10f64.powi(decimals as i32))
+    POW10.get(decimals as usize).copied().unwrap_or(1e7)
 }
 
 fn rounded(x: f64, decimals: u32) -> Fixed {
@@ -68,7 +70,8 @@ fn rounded(x: f64, decimals: u32) -> Fixed {
     if scaled.abs() >= 9.0e15 {
         return Fixed::Plain(x);
     }
-    let magnitude = (scaled.abs() + 0.5) as u64;
+    // Below 2^63: the signed conversion, cheaper, truncates alike.
+    let magnitude = (scaled.abs() + 0.5) as i64 as u64;
     Fixed::Rounded {
         negative: scaled < 0.0 && magnitude > 0,
         magnitude,
@@ -92,69 +95,124 @@ pub fn fixed_value(x: f64, decimals: u32) -> f64 {
     }
 }
 
-/// Appends `x` with `decimals` places; nothing (an empty cell) if not finite.
-/// Rounds half away from zero through integers: one `itoa` per cell and no
-/// library call for the rounding, on the hottest path of `estimate`. The
-/// cell is grown to its length at once by a fixed-size copy of zeros and
-/// its digits put in place, where appending its pieces cost a call each.
+/// Appends `x` with `decimals` places (at most [`MAX_DECIMALS`]); nothing
+/// (an empty cell) if not finite. Rounds half away from zero through
+/// integers, on the hottest path of `estimate` (some 24 cells a row): the
+/// digits are made in one word without a loop and the cell stored whole.
 pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
-    /// More zeros than any cell of a quantity's decimals (sign, 16 digits,
-    /// point, 5 places) needs.
-    const ZEROS: [u8; 32] = [b'0'; 32];
-    let (negative, magnitude) = match rounded(x, decimals) {
-        Fixed::Empty => return,
-        Fixed::Plain(x) => {
-            out.extend_from_slice(format!("{x}").as_bytes());
-            return;
+    push_cell(out, false, x, decimals);
+}
+
+/// [`push_fixed`], after a comma if `comma` (stored with the cell).
+fn push_cell(out: &mut Vec<u8>, comma: bool, x: f64, decimals: u32) {
+    let d = decimals.min(MAX_DECIMALS) as usize;
+    match rounded(x, decimals) {
+        Fixed::Rounded {
+            negative,
+            magnitude,
+        } if magnitude < WORD => {
+            let digits = eight_digits(magnitude as u32);
+            let whole = significant(digits).saturating_sub(d).max(1);
+            push_digits(out, comma, negative, digits, whole, d);
         }
         Fixed::Rounded {
             negative,
             magnitude,
-        } => (negative, magnitude),
-    };
-    let mut buf = itoa::Buffer::new();
-    let digits = buf.format(magnitude).as_bytes();
-    let d = decimals as usize;
-    // At least one digit before the point.
-    let whole = digits.len().saturating_sub(d).max(1);
-    let len = usize::from(negative) + whole + if d > 0 { d + 1 } else { 0 };
-    let start = out.len();
-    if len <= ZEROS.len() {
-        out.extend_from_slice(&ZEROS);
-        out.truncate(start + len);
-    } else {
-        out.resize(start + len, b'0');
+        } => push_long(out, comma, negative, magnitude, d),
+        Fixed::Empty | Fixed::Plain(_) if comma => {
+            out.push(b',');
+            push_cell(out, false, x, decimals);
+        }
+        Fixed::Empty => {}
+        Fixed::Plain(x) => push_plain(out, x),
     }
-    lay_out(
-        out.get_mut(start..).unwrap_or_default(),
-        negative,
-        digits,
-        d,
-    );
 }
 
-/// Writes a fixed-decimal cell into `cell`, of its exact length and all
-/// `0`s: the sign, and `digits` with the point `d` places from the right,
-/// the zeros before them left as they are.
-fn lay_out(cell: &mut [u8], negative: bool, digits: &[u8], d: usize) {
-    let mut from_right = digits.iter().rev();
-    let mut slots = cell.iter_mut().rev();
-    for slot in slots.by_ref().take(d) {
-        if let Some(&digit) = from_right.next() {
-            *slot = digit;
+/// A number past the integer rounding, as Rust prints it.
+#[cold]
+fn push_plain(out: &mut Vec<u8>, x: f64) {
+    // Writing into a Vec cannot fail.
+    let _ = std::io::Write::write_fmt(out, format_args!("{x}"));
+}
+
+/// The integers whose digits fill one word.
+const WORD: u64 = 100_000_000;
+
+/// `magnitude` (from [`WORD`] to 10^16) units of 10^-`d`: more digits than
+/// any `d` (at most [`MAX_DECIMALS`]), so the word of its last eight holds
+/// the whole fraction and follows the digits of the words above it in full.
+#[cold]
+fn push_long(out: &mut Vec<u8>, comma: bool, negative: bool, magnitude: u64, d: usize) {
+    let high = eight_digits((magnitude / WORD) as u32);
+    push_digits(out, comma, negative, high, significant(high), 0);
+    let low = eight_digits((magnitude % WORD) as u32);
+    push_digits(out, false, false, low, 8 - d, d);
+}
+
+/// How many of a word's digits are significant (0 for 0): its leading
+/// `0`s are the zero bytes after `^ "00000000"`, the first in the lowest.
+fn significant(digits: u64) -> usize {
+    8 - (digits ^ ZEROS).trailing_zeros() as usize / 8
+}
+
+/// Eight ASCII `0`s in a word.
+const ZEROS: u64 = u64::from_le_bytes([b'0'; 8]);
+
+/// Appends a comma if `comma`, the sign if `negative`, then the last
+/// `whole + d` of the word's `digits` with a point before the last `d`
+/// (none for `d` 0); `whole + d` is at most 8. The cell grows by a fixed
+/// size, its pieces are stored at their places, each over what an earlier
+/// one left past its own (the comma, the digits before the point, the
+/// point, those after it, the sign), and it is cut to length.
+fn push_digits(
+    out: &mut Vec<u8>,
+    comma: bool,
+    negative: bool,
+    digits: u64,
+    whole: usize,
+    d: usize,
+) {
+    /// Room for a comma, a sign, a word, the point and a word.
+    const ROOM: usize = 19;
+    let lead = usize::from(comma);
+    let first = lead + usize::from(negative);
+    // At most 10, which the compiler then knows.
+    let point = (first + whole).min(10);
+    // The first digit is the lowest byte: drop those before the cell's.
+    let before_point = digits >> (8 * (8 - d - whole));
+    // For `d` 0 the shift wraps to none, and what is stored after the point
+    // is cut.
+    let after_point = digits.wrapping_shr(8 * (8 - d) as u32);
+    let start = out.len();
+    out.extend_from_slice(&[0; ROOM]);
+    let cell: Option<&mut [u8; ROOM]> = out.get_mut(start..).and_then(|c| c.try_into().ok());
+    if let Some(cell) = cell {
+        cell[0] = b',';
+        if let Some(at) = cell.get_mut(first..first + 8) {
+            at.copy_from_slice(&before_point.to_le_bytes());
+        }
+        cell[point] = b'.';
+        if let Some(at) = cell.get_mut(point + 1..point + 9) {
+            at.copy_from_slice(&after_point.to_le_bytes());
+        }
+        if negative && let Some(at) = cell.get_mut(lead) {
+            *at = b'-';
         }
     }
-    if d > 0
-        && let Some(point) = slots.next()
-    {
-        *point = b'.';
-    }
-    for (slot, &digit) in slots.by_ref().zip(from_right) {
-        *slot = digit;
-    }
-    if negative && let Some(sign) = cell.first_mut() {
-        *sign = b'-';
-    }
+    out.truncate(start + point + if d > 0 { d + 1 } else { 0 });
+}
+
+/// The 8 decimal digits of `x` (below 10^8) as ASCII, the first in the
+/// lowest byte: split into halves, quarters and digits in the lanes of one
+/// word, each division a multiply and shift exact over its lane's range
+/// (x·5243 >> 19 is x/100 below 43,699; x·103 >> 10 is x/10 below 179).
+fn eight_digits(x: u32) -> u64 {
+    let halves = u64::from(x / 10_000) | (u64::from(x % 10_000) << 32);
+    let hundreds = ((halves * 5243) >> 19) & 0x0000_007f_0000_007f;
+    let quarters = hundreds | ((halves - hundreds * 100) << 16);
+    let tens = ((quarters * 103) >> 10) & 0x000f_000f_000f_000f;
+    let digits = tens | ((quarters - tens * 10) << 8);
+    digits | ZEROS
 }
 
 /// The `status` cell: `ok`, or the names of the bits of a status word
@@ -214,17 +272,20 @@ pub fn cells(frame: &EstimateFrame, n: usize, mut cell: impl FnMut(Cell)) {
 /// so that a latch applied later (offline `estimate`) can set it.
 pub fn push_row(out: &mut Vec<u8>, frame: &EstimateFrame, n: usize) -> usize {
     let mut alarm_at = 0;
-    cells(frame, n, |cell| {
-        out.push(b',');
-        match cell {
-            Cell::Contact(None) => {}
-            Cell::Contact(Some(c)) => out.push(digit(c)),
-            Cell::Alarm(a) => {
-                alarm_at = out.len();
-                out.push(digit(a));
-            }
-            Cell::Fixed(x, decimals) => push_fixed(out, x, decimals),
-            Cell::Status(word) => push_status(out, word),
+    cells(frame, n, |cell| match cell {
+        Cell::Fixed(x, decimals) => push_cell(out, true, x, decimals),
+        Cell::Contact(c) => {
+            out.push(b',');
+            out.extend(c.map(digit));
+        }
+        Cell::Alarm(a) => {
+            out.push(b',');
+            alarm_at = out.len();
+            out.push(digit(a));
+        }
+        Cell::Status(word) => {
+            out.push(b',');
+            push_status(out, word);
         }
     });
     alarm_at
@@ -302,6 +363,76 @@ mod tests {
                 }
             }
             x *= 1.37;
+        }
+    }
+
+    /// Checks `x`'s cell to `d` places against Rust's own printing of the
+    /// cell's value (exact while the integer is below 2^52: the double
+    /// nearest the decimal is then within far less than half a place of
+    /// it), alone and after a comma.
+    fn check_printed(x: f64, d: u32, cell: &mut Vec<u8>) {
+        cell.clear();
+        push_fixed(cell, x, d);
+        let value = fixed_value(x, d);
+        if value.is_finite() && (value * 10f64.powi(d as i32)).abs() < (1u64 << 52) as f64 {
+            let printed = format!("{:.*}", d as usize, value);
+            assert_eq!(
+                String::from_utf8_lossy(cell),
+                printed,
+                "{x:e} to {d} places"
+            );
+        }
+        let alone = cell.clone();
+        cell.clear();
+        push_cell(cell, true, x, d);
+        assert_eq!(cell.first(), Some(&b','));
+        assert_eq!(cell.get(1..), Some(&alone[..]), "{x:e} after a comma");
+    }
+
+    #[test]
+    fn every_kind_of_f32_is_written_as_printed() {
+        let mut cell = Vec::new();
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..500_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let x = f64::from(f32::from_bits(state as u32));
+            check_printed(x, (state >> 32) as u32 % 8, &mut cell);
+        }
+        // A few f32 ulps either side of each rounding tie of small integers.
+        for d in [0u32, 3, 4, 5, 6] {
+            for k in (0..3_000_000u64).step_by(41) {
+                let tie = (k as f64 + 0.5) / 10f64.powi(d as i32);
+                let mut below = tie as f32;
+                let mut above = below;
+                for _ in 0..3 {
+                    for x in [below, above] {
+                        check_printed(f64::from(x), d, &mut cell);
+                        check_printed(-f64::from(x), d, &mut cell);
+                    }
+                    below = below.next_down();
+                    above = above.next_up();
+                }
+            }
+        }
+        // Past one word of digits, and past the integer rounding.
+        for x in [123_456_789.0, 4.5e15, 8.999e15, 9e15, 1e300] {
+            for d in 0..=7 {
+                check_printed(x / 10f64.powi(d as i32), d, &mut cell);
+                check_printed(-x / 10f64.powi(d as i32), d, &mut cell);
+            }
+        }
+    }
+
+    #[test]
+    fn eight_digits_in_every_lane() {
+        // The lanes are independent: every 4-digit value in both halves.
+        for k in 0..10_000u32 {
+            for x in [k * 10_001, k * 10_000 + 9_999 - k] {
+                let digits = eight_digits(x).to_le_bytes();
+                assert_eq!(digits, *format!("{x:08}").as_bytes(), "{x}");
+            }
         }
     }
 
