@@ -22,12 +22,15 @@ pub const MAX_ERROR_LEVELS: usize = 6;
 pub struct ErrorLevel<T: Real> {
     /// The level's volume (µL).
     pub volume_ul: T,
-    /// White pressure-sensor noise (kPa), from the level's second differences.
+    /// White pressure-sensor noise (kPa), from the level's second
+    /// differences: the part of the pressure's error that averages over
+    /// rows ([`crate::filter`]).
     pub pressure_noise_kpa: T,
     /// The size of `P_int`'s error at rest that is the actuator's own
-    /// (kPa): the loading's offset at rest beyond `shared_offset_kpa`, and
-    /// the curve's misfit between levels. Independent of the other
-    /// actuators' in the bounds.
+    /// (kPa): the loading's offset at rest beyond `shared_offset_kpa`, the
+    /// held-out deviation that is not white (coloured noise, creep, a loop
+    /// under load: it persists from row to row), and the curve's misfit
+    /// between levels. Independent of the other actuators' in the bounds.
     pub p_int_residual_kpa: T,
     /// Half the gap between inflating and deflating free-inflation pressure
     /// near this volume (kPa): how far `P_int` reads off while the volume

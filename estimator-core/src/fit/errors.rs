@@ -535,14 +535,21 @@ pub(super) fn error_model(
         let offset = factor * l.p_int_residual_kpa;
         let shared = lingering_kpa(offset, l.rest_offset_kpa, branch);
         let own = libm::sqrt((offset * offset - shared * shared).max(0.0));
+        // Of the held-out deviation only the white part, what second
+        // differences see, averages over rows (the filter narrows it); the
+        // rest (coloured noise, creep, a loop under load) persists from row
+        // to row and counts with the offset at rest.
+        let deviation = factor * l.pressure_noise_kpa;
+        let white = (factor * l.pressure_white_kpa).min(deviation);
+        let persistent = libm::sqrt((deviation * deviation - white * white).max(0.0));
         let _ = out.push(ErrorLevel {
             volume_ul: l.volume_ul,
-            pressure_noise_kpa: factor * l.pressure_noise_kpa,
+            pressure_noise_kpa: white,
             // The misfit between levels is not what held-out loading
             // blocks test: it stays as measured.
-            p_int_residual_kpa: libm::hypot(own, l.p_int_misfit_kpa),
+            p_int_residual_kpa: libm::hypot(libm::hypot(own, persistent), l.p_int_misfit_kpa),
             hysteresis_kpa: branch.abs(),
-            // The force line's misfit is in the held-out pressure deviation.
+            // The force line's misfit is in the held-out deviation.
             force_residual_mn: 0.0,
             transmission_sd_mn_per_kpa: libm::sqrt(
                 factor * factor * l.transmission_variance + a_interp * a_interp,
