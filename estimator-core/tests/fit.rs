@@ -1,6 +1,9 @@
 //! Fitting a calibration from characterisation data.
 
-use estimator_core::fit::{FitError, InflationSample, LoadingSample, SplineFit, fit_actuator};
+use estimator_core::{
+    ErrorLevel,
+    fit::{FitError, InflationSample, LoadingSample, SplineFit, fit_actuator},
+};
 
 /// A deterministic standard-normal-ish noise source (sum of uniforms).
 struct Noise(u64);
@@ -317,8 +320,11 @@ fn a_bias_of_p_int_at_rest_and_a_curved_force_show_in_the_model() {
     assert!((at(500.0).p_int_residual_kpa - 0.2).abs() < 0.05);
     assert!(at(300.0).p_int_residual_kpa.abs() < 0.05);
     let (straight, curved) = (at(300.0), at(650.0));
-    // The curved force's misfit, held out, is a deviation of its pressure.
-    assert!(curved.pressure_noise_kpa > 3.0 * straight.pressure_noise_kpa);
+    // The curved force's misfit, held out, is a deviation of its pressure
+    // that persists from row to row: with the offset at rest, not noise.
+    let total = |l: &ErrorLevel<f64>| l.pressure_noise_kpa.hypot(l.p_int_residual_kpa);
+    assert!(total(curved) > 3.0 * total(straight));
+    assert!(curved.p_int_residual_kpa > 3.0 * curved.pressure_noise_kpa);
     // The level's own error of k (what interpolation adds is shared).
     let own = |v: f64| {
         report
@@ -385,7 +391,10 @@ fn coloured_noise_is_measured_whole_and_the_factor_is_near_one_when_the_model_is
     for (l, w) in act.error_model.iter().zip(&white.error_model) {
         let total = l.pressure_noise_kpa.hypot(l.p_int_residual_kpa);
         assert!(total > 0.15 && total < 0.35, "{l:?}");
-        assert!(l.pressure_noise_kpa > 2.0 * w.pressure_noise_kpa);
+        assert!(total > 2.0 * w.pressure_noise_kpa.hypot(w.p_int_residual_kpa));
+        // Only the white part is noise the filter may average: the rest
+        // persists from row to row.
+        assert!(l.pressure_noise_kpa < 0.5 * total, "{l:?}");
     }
     for level in &report.levels {
         assert!(level.pressure_white_kpa < 0.5 * level.pressure_noise_kpa);
