@@ -16,9 +16,11 @@
 //! Safety first: the filter passes the row's own estimate through, and
 //! starts again from it, on any status flag (a fault is never smoothed),
 //! a change of the contact set, a volume that moved, a bound that is not
-//! one end's, a gap in time, and wherever a quantity's new value is beyond
-//! [`GATE_Z`] deviations of the filter's prediction (a step of the tip is
-//! never smoothed away).
+//! one end's, a gap in time, a row whose own tip is outside the admissible
+//! radius (its own bound then raises the alarm in its cycle, however small
+//! the step that took it there), and wherever a quantity's new value is
+//! beyond [`GATE_Z`] deviations of the filter's prediction (a step of the
+//! tip is never smoothed away).
 //!
 //! The bound is the tip's covariance after the filter: the systematic part
 //! as the row has it plus the noise part times the filter's variance
@@ -152,6 +154,7 @@ impl<T: Real> Filter<T> {
                 && e.status.is_empty()
                 && e.moving == 0
                 && e.contact == self.contact
+                && e.tip_mm <= settings.admissible_radius_mm
                 && dt_s > T::zero()
                 && dt_s <= T::of(MAX_GAP_S)
         }) else {

@@ -44,6 +44,16 @@ impl Noise {
 /// The reading of the robot translated so that its tip is `tip_mm` along
 /// x, every actuator a spring about its preload, with white pressure noise.
 fn reading(est: &Estimator<f64>, tip_mm: f64, noise: &mut Noise) -> Reading<f64> {
+    noisy_reading(est, tip_mm, NOISE_KPA, noise)
+}
+
+/// As [`reading`], with white pressure noise of `noise_kpa`.
+fn noisy_reading(
+    est: &Estimator<f64>,
+    tip_mm: f64,
+    noise_kpa: f64,
+    noise: &mut Noise,
+) -> Reading<f64> {
     let u = Vector4::new(tip_mm, 0.0, 0.0, 0.0);
     let q = est.geometry().actuator_displacements(&u);
     let forces: Vec<f64> = est
@@ -55,7 +65,7 @@ fn reading(est: &Estimator<f64>, tip_mm: f64, noise: &mut Noise) -> Reading<f64>
         .collect();
     let mut r = reading_for(est, VOLUME_UL, &forces);
     for p in r.pressures_kpa.iter_mut().take(6) {
-        *p += NOISE_KPA * noise.normal();
+        *p += noise_kpa * noise.normal();
     }
     r
 }
@@ -71,8 +81,12 @@ struct Device {
 
 impl Device {
     fn new(filter: bool) -> Self {
+        Self::of(estimator(), filter)
+    }
+
+    fn of(est: Estimator<f64>, filter: bool) -> Self {
         Self {
-            est: estimator(),
+            est,
             settings: Settings {
                 filter,
                 ..Settings::default()
@@ -96,10 +110,21 @@ impl Device {
 /// Cycles from a tip at `from_mm` (long enough for the filter to settle)
 /// to one at `to_mm`, until the alarm: how many cycles after the step.
 fn cycles_to_alarm(from_mm: f64, to_mm: f64, seed: u64) -> usize {
-    let mut device = Device::new(true);
+    cycles_to_alarm_on(Device::new(true), NOISE_KPA, from_mm, to_mm, seed)
+}
+
+/// As [`cycles_to_alarm`] on `device`, with white pressure noise of
+/// `noise_kpa`.
+fn cycles_to_alarm_on(
+    mut device: Device,
+    noise_kpa: f64,
+    from_mm: f64,
+    to_mm: f64,
+    seed: u64,
+) -> usize {
     let mut noise = Noise(seed);
     for i in 0..1200 {
-        let r = reading(&device.est, from_mm, &mut noise);
+        let r = noisy_reading(&device.est, from_mm, noise_kpa, &mut noise);
         let (row, e, alarm) = device.cycle(&r);
         // Past the volumes' settling, filtered and the alarm down.
         if i >= 1000 {
@@ -109,7 +134,7 @@ fn cycles_to_alarm(from_mm: f64, to_mm: f64, seed: u64) -> usize {
     }
     (0..100)
         .find(|_| {
-            let r = reading(&device.est, to_mm, &mut noise);
+            let r = noisy_reading(&device.est, to_mm, noise_kpa, &mut noise);
             device.cycle(&r).2
         })
         .unwrap_or(usize::MAX)
@@ -132,6 +157,36 @@ fn a_step_of_the_tip_out_of_the_radius_is_alarmed_within_two_cycles() {
         }
     }
     println!("alarmed at most {latest} cycles after the step's own");
+}
+
+#[test]
+fn a_step_too_small_for_the_gate_is_alarmed_in_its_cycle() {
+    // All the calibration's error white noise, and much of it: the filter
+    // smooths hard and its gate is wide. Rows with little noise, so that
+    // nothing but the step moves the filter: a step from well inside to
+    // just outside is within the gate, and smoothed it would be alarmed
+    // cycles late. Such a row's own tip is outside: it passes through.
+    const WHITE_KPA: f64 = 2.0;
+    let mut calibration = common::paper_calibration();
+    for a in &mut calibration.actuators {
+        a.error_model = common::error_model(WHITE_KPA);
+        for l in &mut a.error_model {
+            l.p_int_residual_kpa = 0.0;
+            l.force_residual_mn = 0.0;
+            l.transmission_sd_mn_per_kpa = 0.0;
+            l.stiffness_sd_n_per_mm = 0.0;
+        }
+    }
+    let radius = Settings::<f64>::default().admissible_radius_mm;
+    // From 0.95 mm the step was 5 cycles late before such rows passed.
+    for from in [0.3, 0.6, 0.85, 0.95, 1.05] {
+        let device = Device::of(Estimator::new(calibration.clone()).unwrap(), true);
+        let late = cycles_to_alarm_on(device, 0.001, from, radius + 0.02, 1);
+        assert_eq!(
+            late, 0,
+            "{from} mm → just outside: alarm {late} cycles late"
+        );
+    }
 }
 
 #[test]
