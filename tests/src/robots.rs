@@ -17,7 +17,7 @@ use std::{
 };
 
 use estimator_core::{
-    Settings,
+    Actuator, Calibration, Curve, Settings,
     geometry::{PAPER_PHI_DEG, PAPER_Z_MM},
 };
 use nalgebra::Vector4;
@@ -451,6 +451,30 @@ pub fn soft_play() -> Robot {
 enum Trial {
     Translation,
     Rotation,
+    /// Translation at half the amplitude while every volume is let down by
+    /// [`REINFLATION`] of itself and inflated again, twice, as a clinician
+    /// re-inflates during a procedure: the volumes move in contact.
+    Reinflation,
+}
+
+/// How far a re-inflation trial lets the volumes down (share of each).
+const REINFLATION: f64 = 0.08;
+/// The preload's share lost per share of volume let down: a membrane let
+/// down presses the lumen less (8 % of volume, 40 % of the preload).
+const PRELOAD_PER_VOLUME: f64 = 5.0;
+
+/// The volume's shortfall in a re-inflation trial at `t_s`, 0 to 1: two
+/// smooth dips, over 4–8 s and 12–15 s.
+fn letdown(t_s: f64) -> f64 {
+    let dip = |start: f64, length: f64| {
+        let x = (t_s - start) / length;
+        if (0.0..=1.0).contains(&x) {
+            (1.0 - (TAU * x).cos()) / 2.0
+        } else {
+            0.0
+        }
+    };
+    dip(4.0, 4.0) + dip(12.0, 3.0)
 }
 
 impl Robot {
@@ -538,12 +562,28 @@ impl Robot {
             ("rot_1", Trial::Rotation),
             ("rot_2", Trial::Rotation),
         ];
+        self.write_trials(dir, &kinds, 0)
+    }
+
+    /// Writes two trials into `dir` whose volumes move in contact
+    /// (`contact_1`, `contact_2`: see [`Trial::Reinflation`]).
+    pub fn contact_trials(&self, dir: &Path) -> Vec<PathBuf> {
+        let kinds = [
+            ("contact_1", Trial::Reinflation),
+            ("contact_2", Trial::Reinflation),
+        ];
+        self.write_trials(dir, &kinds, 6)
+    }
+
+    /// Writes each named trial, its seed the robot's and its place after
+    /// `first`.
+    fn write_trials(&self, dir: &Path, kinds: &[(&str, Trial)], first: u64) -> Vec<PathBuf> {
         kinds
             .iter()
-            .enumerate()
-            .map(|(k, (name, kind))| {
+            .zip(first..)
+            .map(|((name, kind), k)| {
                 let path = dir.join(format!("{name}.csv"));
-                let seed = self.seed.wrapping_mul(31).wrapping_add(k as u64);
+                let seed = self.seed.wrapping_mul(31).wrapping_add(k);
                 std::fs::write(&path, self.trial(*kind, seed)).expect("write trial");
                 path
             })
@@ -554,9 +594,10 @@ impl Robot {
         let mut rng = Rng(seed);
         let geometry = estimator_core::Geometry::<f64>::new(&PAPER_PHI_DEG, &PAPER_Z_MM)
             .expect("the paper's geometry");
-        let (translation, rotation) = match kind {
-            Trial::Translation => (self.translation_mm, 0.0),
-            Trial::Rotation => (0.05, self.rotation_deg.to_radians()),
+        let (translation, rotation, letdown_share) = match kind {
+            Trial::Translation => (self.translation_mm, 0.0, 0.0),
+            Trial::Rotation => (0.05, self.rotation_deg.to_radians(), 0.0),
+            Trial::Reinflation => (0.5 * self.translation_mm, 0.0, REINFLATION),
         };
         // Per axis, three (frequency Hz, phase) components.
         let motion: Vec<[(f64, f64); 3]> = (0..4)
@@ -595,8 +636,10 @@ impl Robot {
             let mut forces = [0.0; 6];
             let mut pressures = [0.0; 6];
             for (i, a) in self.actuators.iter().enumerate() {
-                let v = self.deployed_ul(i);
-                let f = (self.preload_mn + (a.k_n_per_mm)(v) * 1e3 * q[i]).max(self.floor_mn);
+                let v = self.deployed_ul(i) * (1.0 - letdown_share * letdown(t));
+                let preload_mn =
+                    self.preload_mn * (1.0 - PRELOAD_PER_VOLUME * letdown_share * letdown(t));
+                let f = (preload_mn + (a.k_n_per_mm)(v) * 1e3 * q[i]).max(self.floor_mn);
                 let h = states[i].step(self.hysteresis, v);
                 let play = sensors[i].play(self.loading_play, f);
                 let noise = sensors[i].noise(self.noise, self.noise_kpa, &mut rng);
@@ -630,6 +673,59 @@ impl Robot {
             );
         }
         out
+    }
+}
+
+impl Robot {
+    /// Issue 17's oracle: a calibration of this robot's true mid-hysteresis
+    /// functions and ambient, with `project`'s decision rules and errors
+    /// (noise floor, volume range, error model), so that the same step runs
+    /// it. Each curve is cubic Hermite through the true values and slopes
+    /// at knots most of which are spread over the volumes the trials hold
+    /// (from the deepest let-down to the deployed volume), so that it is
+    /// exact at a held volume and close between (even across a snap).
+    pub fn oracle(&self, project: &Calibration<f64>) -> Calibration<f64> {
+        let actuators = self
+            .actuators
+            .iter()
+            .zip(&project.actuators)
+            .enumerate()
+            .map(|(i, (a, ours))| {
+                let deployed = self.deployed_ul(i);
+                let lowest = (1.0 - REINFLATION) * deployed;
+                // 6 knots below the trials' volumes, 10 over them, 1 at the top.
+                let below = (0..6).map(|k| lowest * k as f64 / 6.0);
+                let over = (0..10).map(|k| lowest + (deployed - lowest) * k as f64 / 9.0);
+                let knots: Vec<f64> = below.chain(over).chain([a.vmax_ul]).collect();
+                let h = 1e-4 * a.vmax_ul;
+                let hermite = |f: &Shape| Curve {
+                    knots: knots.iter().copied().collect(),
+                    values: knots.iter().map(|&v| f(v)).collect(),
+                    slopes: knots
+                        .iter()
+                        .map(|&v| {
+                            // One-sided at the ends: some truths are not
+                            // defined below zero volume.
+                            let (lo, hi) = ((v - h).max(0.0), (v + h).min(a.vmax_ul));
+                            (f(hi) - f(lo)) / (hi - lo)
+                        })
+                        .collect(),
+                };
+                Actuator {
+                    ambient_kpa: a.ambient_kpa,
+                    max_volume_ul: a.vmax_ul,
+                    p_int_gauge_kpa: hermite(&a.p_int_kpa),
+                    transmission_mn_per_kpa: hermite(&a.a_mn_per_kpa),
+                    stiffness_n_per_mm: hermite(&a.k_n_per_mm),
+                    ..ours.clone()
+                }
+            })
+            .collect();
+        Calibration {
+            id: project.id ^ 0x0AC1E,
+            actuators,
+            ..project.clone()
+        }
     }
 }
 
