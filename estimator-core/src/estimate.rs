@@ -532,22 +532,24 @@ impl<T: Real> Estimator<T> {
             _ => None,
         };
         let lever = settings.lever_mm;
-        let mut ends: [Option<End<T>>; 2] = [None, None];
-        let end = |(ldlt, u), in_k| Some(End { ldlt, u, in_k });
-        match (sure, all) {
+        // The ends refer to the factorisations where they lie: moved, each
+        // would be copied.
+        let mut ends: [Option<End<'_, T>>; 2] = [None, None];
+        let end = End::of;
+        match (&sure, &all) {
             (Some(a), None) => ends[0] = end(a, held_bits),
             (Some(a), Some(Some(b))) => ends = [end(a, held_bits), end(b, every)],
             (Some((_, u)), Some(None)) => {
                 status |= Status::ILL_CONDITIONED;
                 estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
-                estimate.tip_mm = tip_mm(&u, lever);
+                estimate.tip_mm = tip_mm(u, lever);
             }
             // The sure ones cannot hold the robot; with all holding, where
             // it would be, but no bound.
             (None, Some(Some((_, u)))) => {
                 status |= Status::CONTACT_LOST;
                 estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
-                estimate.tip_mm = tip_mm(&u, lever);
+                estimate.tip_mm = tip_mm(u, lever);
             }
             // `K` of all fails too: the stiffness itself is at fault.
             (None, _) => status |= Status::ILL_CONDITIONED,
@@ -559,14 +561,14 @@ impl<T: Real> Estimator<T> {
                 None => a.u,
             };
             estimate.deflection = Deflection::of([u[0], u[1], u[2], u[3]]);
-            estimate.tip_mm = tip_mm(&u, lever);
+            estimate.tip_mm = tip_mm(u, lever);
             // Every actuator surely a spring, nothing flagged and the
             // volumes still: a row to learn the preloads from.
             if other.is_none() && spring_bits == every && status.is_empty() && moving == 0 {
                 let forces = forces_mn.get(..n).unwrap_or(&[]);
                 let k = stiffness.get(..n).unwrap_or(&[]);
                 let rows = self.geometry.rows();
-                preload.learn(preload::sample(rows, &a.ldlt, &a.u, forces, k, errors));
+                preload.learn(preload::sample(rows, a.ldlt, a.u, forces, k, errors));
             }
         }
         let mut bounded = false;
@@ -631,21 +633,30 @@ impl<T: Real> Estimator<T> {
     /// where `K` is not positive definite or too ill-conditioned.
     fn solve(&self, k: &[T; MAX_ACTUATORS], w_n: &Vector4<T>) -> Option<(Ldlt4<T>, Vector4<T>)> {
         let k_task = self.geometry.stiffness(k.get(..self.len()).unwrap_or(&[]));
-        let ldlt = Ldlt4::factor(&k_task)?;
-        if ldlt.condition_bound(&k_task) > T::of(MAX_CONDITION) {
-            return None;
-        }
-        let u = ldlt.solve(w_n);
-        Some((ldlt, u))
+        // Built where it is returned: a factorisation moved is copied
+        // (80 bytes on the M7), and the step solves up to three times.
+        Ldlt4::factor(&k_task)
+            .filter(|ldlt| !(ldlt.condition_bound(&k_task) > T::of(MAX_CONDITION)))
+            .map(|ldlt| {
+                let u = ldlt.solve(w_n);
+                (ldlt, u)
+            })
     }
 }
 
 /// One end of where the robot can be: `K` factored, `u = K⁻¹ w`, and bit
 /// `i` set where actuator `i + 1`'s stiffness is in `K`.
-struct End<T: Real> {
-    ldlt: Ldlt4<T>,
-    u: Vector4<T>,
+struct End<'a, T: Real> {
+    ldlt: &'a Ldlt4<T>,
+    u: &'a Vector4<T>,
     in_k: u8,
+}
+
+impl<'a, T: Real> End<'a, T> {
+    /// The end of a solution of [`Estimator::solve`], where it lies.
+    fn of((ldlt, u): &'a (Ldlt4<T>, Vector4<T>), in_k: u8) -> Option<Self> {
+        Some(Self { ldlt, u, in_k })
+    }
 }
 
 /// The wider of two bounds; NaN (unknown) wins.
