@@ -131,17 +131,63 @@ pub struct Malformed;
 
 /// Parses a numeric cell (as `f32` straight from the decimal, where that is
 /// what is kept, to round once); an empty cell is `None`.
-pub fn parse_cell<T: fast_float2::FastFloat>(
+pub fn parse_cell<T: fast_float2::FastFloat + Cast>(
     bytes: &[u8],
 ) -> std::result::Result<Option<T>, Malformed> {
     let trimmed = bytes.trim_ascii();
     if trimmed.is_empty() {
         return Ok(None);
     }
+    if let Some(x) = short_decimal(trimmed) {
+        return Ok(Some(T::of(x)));
+    }
     match fast_float2::parse::<T, _>(trimmed) {
         Ok(x) => Ok(Some(x)),
         Err(_) => Err(Malformed),
     }
+}
+
+/// Most digits [`short_decimal`] reads: their integer is below 2^53, exact
+/// in an `f64`, and so is 10 to the power of as many decimals.
+const SHORT_DIGITS: usize = 15;
+
+/// `-?digits(.digits)?` of at most [`SHORT_DIGITS`] digits, the way a
+/// trial's cells are written, as the quotient of two exact `f64`s: rounded
+/// once, it is the `f64` nearest the decimal, and that rounded to `f32` the
+/// `f32` nearest it (53 ≥ 2·24 + 2 bits: a quotient rounded twice is still
+/// correctly rounded), as the general parser gives them, at a fraction of
+/// its cost. Anything else is `None`, for the general parser.
+fn short_decimal(text: &[u8]) -> Option<f64> {
+    const POW10: [f64; SHORT_DIGITS + 1] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let (negative, digits) = match text.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        _ => (false, text),
+    };
+    // Digits and a point: no more than SHORT_DIGITS digits, so `m` is exact.
+    if digits.len() > SHORT_DIGITS + 1 {
+        return None;
+    }
+    let (mut m, mut point) = (0u64, None);
+    for (i, &b) in digits.iter().enumerate() {
+        let d = b.wrapping_sub(b'0');
+        if d <= 9 {
+            m = m * 10 + u64::from(d);
+        } else if b == b'.' && point.is_none() {
+            point = Some(i);
+        } else {
+            return None;
+        }
+    }
+    let decimals = match point {
+        // Digits on both sides of the point.
+        Some(p) if p > 0 && p + 1 < digits.len() => digits.len() - p - 1,
+        None if !digits.is_empty() && digits.len() <= SHORT_DIGITS => 0,
+        _ => return None,
+    };
+    let x = m as f64 / POW10.get(decimals)?;
+    Some(if negative { -x } else { x })
 }
 
 /// The error for a malformed cell.
@@ -427,6 +473,75 @@ impl Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What the general parser makes of `text`, as bits.
+    fn general<T: fast_float2::FastFloat + Into<f64>>(text: &str) -> Option<u64> {
+        fast_float2::parse::<T, _>(text)
+            .ok()
+            .map(|x| x.into().to_bits())
+    }
+
+    fn fast<T: fast_float2::FastFloat + Cast + Into<f64>>(text: &str) -> Option<u64> {
+        parse_cell::<T>(text.as_bytes())
+            .ok()
+            .flatten()
+            .map(|x| x.into().to_bits())
+    }
+
+    #[test]
+    fn short_decimals_parse_as_the_general_parser_does() {
+        let mut texts: Vec<String> = [
+            "0",
+            "-0",
+            "-0.000",
+            "0.01",
+            "16777217",
+            "16777217.5",
+            "123456789012345",
+            "1234567890123456",
+            "9007199254740993",
+            "0.000000000000001",
+            "3.4028236e38",
+            "1.",
+            ".5",
+            "-",
+            "+1",
+            "1e3",
+            "--1",
+            "1.2.3",
+            "-.5",
+            "1,5",
+            "nan",
+            "inf",
+            "0x10",
+        ]
+        .map(String::from)
+        .to_vec();
+        // Every shape a trial's cells take: up to 9 digits before the point
+        // and 10 after, signs, leading zeros.
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        for _ in 0..200_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let whole = (state % 1_000_000_000) >> ((state >> 40) & 31);
+            let decimals = ((state >> 45) & 15) as usize % 11;
+            let fraction = (state >> 50) % 10u64.pow(decimals as u32);
+            let sign = if state >> 63 == 1 { "-" } else { "" };
+            texts.push(match decimals {
+                0 => format!("{sign}{whole}"),
+                d => format!("{sign}{whole}.{fraction:0d$}"),
+            });
+        }
+        for text in &texts {
+            assert_eq!(fast::<f32>(text), general::<f32>(text), "{text} in f32");
+            assert_eq!(fast::<f64>(text), general::<f64>(text), "{text} in f64");
+        }
+        // The cells of a trial take the short way.
+        for text in ["141.2437", "-0.000004", "595.956", "12.34"] {
+            assert!(short_decimal(text.as_bytes()).is_some(), "{text}");
+        }
+    }
 
     fn place(e: Error) -> (Option<u64>, Option<u64>, String) {
         let (line, column, message) = e.input_place().expect("bad input");
