@@ -8,9 +8,11 @@
 //! given settings, applied row by row as the chunks are written, so that a
 //! recording of the device replays to the device's alarm frame for frame;
 //! a recording's `status` column (the monitor's log) brings the device
-//! faults it saw into the rule, as they were on the device.
+//! faults it saw into the rule, as they were on the device. With the
+//! filter on, the writer filters and latches each stepped piece in order
+//! (cheap) and gives it back to the pool to be formatted in parallel.
 
-use std::{io::Write, path::Path, time::Instant};
+use std::{collections::BTreeMap, io::Write, path::Path, time::Instant};
 
 use estimator_core::{
     AlarmLatch, Calibration, Estimate, Estimator, Filter, MAX_ACTUATORS, Reading, Settings, filter,
@@ -64,6 +66,8 @@ struct Columns {
     status: Option<usize>,
     n: usize,
     width: usize,
+    /// Cells of a row up to the last of these: those [`cut`] finds.
+    used: usize,
 }
 
 impl Columns {
@@ -74,27 +78,35 @@ impl Columns {
             v[i] = header.require(&format!("v{}_ul", i + 1))?;
             p[i] = header.require(&format!("p{}_kpa", i + 1))?;
         }
+        let t = header.require("t_s")?;
+        let status = header.find("status");
+        let last = v.iter().chain(&p).chain(&status).fold(t, |a, &b| a.max(b));
         Ok(Self {
-            t: header.require("t_s")?,
+            t,
             v,
             p,
-            status: header.find("status"),
+            status,
             n,
             width: header.len(),
+            used: last + 1,
         })
     }
 }
 
-/// Where each cell of a data line ends (the comma after it, or the line's
-/// end). Trial files are plain numbers (docs/interfaces.md "Files": no units, nothing
-/// to quote), so cutting at commas is exact and several times cheaper than
-/// a general CSV reader; a quoted cell reads as a malformed number and is
-/// reported as one. Commas are found eight bytes at a time: cells are a few
-/// bytes long, too short for a search call per cell to pay.
-fn cut(line: &[u8], ends: &mut Vec<usize>) {
+/// Where each of the first `used` cells of a data line ends (the comma
+/// after it, or the line's end); returns how many cells the line has.
+/// Trial files are plain numbers (docs/interfaces.md "Files": no units,
+/// nothing to quote), so cutting at commas is exact and several times
+/// cheaper than a general CSV reader; a quoted cell reads as a malformed
+/// number and is reported as one. Commas are found eight bytes at a time:
+/// cells are a few bytes long, too short for a search call per cell to
+/// pay; past the cells used (a lab's reference columns) they are only
+/// counted.
+fn cut(line: &[u8], ends: &mut Vec<usize>, used: usize) -> usize {
     const COMMAS: u64 = u64::from_ne_bytes([b','; 8]);
     const LOW7: u64 = u64::from_ne_bytes([0x7f; 8]);
     ends.clear();
+    let mut cells = 1;
     let mut words = line.chunks_exact(8);
     for (k, word) in (&mut words).enumerate() {
         let mut bytes = [0; 8];
@@ -103,18 +115,33 @@ fn cut(line: &[u8], ends: &mut Vec<usize>) {
         // (no carry crosses a byte, unlike the classic has-zero trick).
         let t = u64::from_le_bytes(bytes) ^ COMMAS;
         let mut found = !(((t & LOW7) + LOW7) | t | LOW7);
-        while found != 0 {
+        // The sum of the bytes' high bits, in the top byte (a popcount
+        // without the instruction, which the baseline x86-64 lacks).
+        cells += ((found >> 7).wrapping_mul(0x0101_0101_0101_0101) >> 56) as usize;
+        while found != 0 && ends.len() < used {
             ends.push(8 * k + found.trailing_zeros() as usize / 8);
             found &= found - 1;
         }
     }
     let tail = line.len() - words.remainder().len();
-    let rest = words.remainder().iter().enumerate();
-    ends.extend(rest.filter(|&(_, &b)| b == b',').map(|(i, _)| tail + i));
-    ends.push(line.len());
+    for (i, _) in words
+        .remainder()
+        .iter()
+        .enumerate()
+        .filter(|&(_, &b)| b == b',')
+    {
+        cells += 1;
+        if ends.len() < used {
+            ends.push(tail + i);
+        }
+    }
+    if ends.len() < used {
+        ends.push(line.len());
+    }
+    cells
 }
 
-/// Cell `i` of a line cut by [`cut`].
+/// Cell `i` (below the cells used) of a line cut by [`cut`].
 fn field<'a>(bytes: &'a [u8], ends: &[usize], i: usize) -> &'a [u8] {
     let start = match i.checked_sub(1) {
         Some(before) => ends.get(before).map_or(0, |e| e + 1),
@@ -134,21 +161,19 @@ struct Row {
     recorded: Fault,
 }
 
-/// Parses one row cut by [`cut`]; `line` is only for errors.
+/// Parses one row, cut into `ends` by [`cut`]; `line` is only for errors.
 fn parse_row(
     bytes: &[u8],
-    ends: &[usize],
+    ends: &mut Vec<usize>,
     cols: &Columns,
     header: &Header,
     path: &Path,
     line: u64,
 ) -> Result<Row> {
-    if ends.len() != cols.width {
-        let message = format!(
-            "row has {} fields, the header has {}",
-            ends.len(),
-            cols.width
-        );
+    let cells = cut(bytes, ends, cols.used);
+    let ends = ends.as_slice();
+    if cells != cols.width {
+        let message = format!("row has {cells} fields, the header has {}", cols.width);
         return Err(Error::input(path, Some(line), None, message));
     }
     let cell = |i: usize| {
@@ -296,6 +321,23 @@ struct Trial<'a> {
     cols: Columns,
 }
 
+/// What the pool does: step a piece (and, with the filter off, format
+/// it), or format a piece the writer has filtered and latched.
+enum Task {
+    Step(Work),
+    Format(Filtered),
+}
+
+/// What the reader and the pool tell the writer.
+enum Done {
+    /// A piece stepped: formatted with the filter off, else to filter.
+    Stepped(usize, Result<Chunk>),
+    /// A filtered piece's rows as text, and how far into the file it ends.
+    Formatted(usize, Vec<u8>, u64),
+    /// The reader has read this many pieces, all there are.
+    End(usize),
+}
+
 /// One piece of the trial to estimate: its lines, and the lines before
 /// them that the plausibility flags depend on.
 struct Work {
@@ -330,8 +372,7 @@ impl<'a> Trial<'a> {
                 break;
             };
             for (line, bytes) in block.lines() {
-                cut(bytes, &mut ends);
-                let row = parse_row(bytes, &ends, &self.cols, &self.header, self.path, line)?;
+                let row = parse_row(bytes, &mut ends, &self.cols, &self.header, self.path, line)?;
                 if !zeroing.push(estimator.calibration(), &row.reading) {
                     break;
                 }
@@ -389,16 +430,19 @@ impl<'a> Trial<'a> {
         for _ in 0..slots {
             let _ = credit_tx.send(());
         }
-        let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<Work>(slots);
+        // Each piece is a task at most once at a time, so neither the
+        // reader nor the writer ever waits to send one.
+        let (task_tx, task_rx) = std::sync::mpsc::sync_channel::<Task>(slots);
         let (done_tx, done_rx) = std::sync::mpsc::channel();
         let from_boot = self.header.find("seq").is_some();
         let (header, cols, path) = (&self.header, &self.cols, self.path);
         let input = &mut self.input;
         let totals = std::thread::scope(|scope| {
+            let format_tx = task_tx.clone();
             let writer = scope.spawn(|| {
                 let mut out = Output::new(tmp.as_file(), output, *settings, from_boot, cols.n);
                 out.write(header_line.as_bytes())?;
-                out.write_in_order(done_rx, credit_tx, &progress)
+                out.write_in_order(done_rx, format_tx, credit_tx, &progress)
             });
             let reader_done = done_tx.clone();
             scope.spawn(move || {
@@ -411,15 +455,18 @@ impl<'a> Trial<'a> {
                             .block(BLOCK_BYTES.max(LEAD_SHARE * lead.len()))
                             .transpose(),
                     };
-                    // The end, or the writer stopped at an error.
-                    let Some(block) = next_block else { return };
+                    let Some(block) = next_block else {
+                        let _ = reader_done.send(Done::End(index));
+                        return;
+                    };
+                    // The writer stopped at an error.
                     if credit_rx.recv().is_err() {
                         return;
                     }
                     let block = match block {
                         Ok(block) => block,
                         Err(e) => {
-                            let _ = reader_done.send((index, Err(e)));
+                            let _ = reader_done.send(Done::Stepped(index, Err(e)));
                             return;
                         }
                     };
@@ -429,18 +476,24 @@ impl<'a> Trial<'a> {
                         block,
                         lead: std::mem::replace(&mut lead, next),
                     };
-                    if work_tx.send(work).is_err() {
+                    if task_tx.send(Task::Step(work)).is_err() {
                         return;
                     }
                 }
             });
-            work_rx
+            task_rx
                 .into_iter()
                 .par_bridge()
-                .for_each_with(done_tx, |tx, work| {
-                    let out = estimate_chunk(header, cols, path, &work, estimator, settings);
+                .for_each_with(done_tx, |tx, task| {
+                    let done = match task {
+                        Task::Step(work) => Done::Stepped(
+                            work.index,
+                            estimate_chunk(header, cols, path, &work, estimator, settings),
+                        ),
+                        Task::Format(filtered) => filtered.format(cols.n),
+                    };
                     // A writer that stopped at an error needs no more chunks.
-                    let _ = tx.send((work.index, out));
+                    let _ = tx.send(done);
                 });
             writer
                 .join()
@@ -478,15 +531,13 @@ fn estimate_chunk(
     let mut ends = Vec::with_capacity(cols.width);
     let mut history = History::default();
     for (line, bytes) in input::lines(&work.lead, 0) {
-        cut(bytes, &mut ends);
-        if let Ok(row) = parse_row(bytes, &ends, cols, header, path, line) {
+        if let Ok(row) = parse_row(bytes, &mut ends, cols, header, path, line) {
             // Estimated already, with the piece before: taken as the device took it.
             history.step(estimator, settings, &row.reading);
         }
     }
     for (line, bytes) in work.block.lines() {
-        cut(bytes, &mut ends);
-        let row = parse_row(bytes, &ends, cols, header, path, line)?;
+        let row = parse_row(bytes, &mut ends, cols, header, path, line)?;
         let time = field(bytes, &ends, cols.t).trim_ascii();
         let estimate = history.step(estimator, settings, &row.reading);
         if settings.filter {
@@ -560,6 +611,30 @@ struct Chunk {
     stepped: Vec<Stepped>,
     /// How far into the file its piece ends, for progress.
     consumed: u64,
+}
+
+/// A piece filtered and latched in order, to be formatted.
+struct Filtered {
+    index: usize,
+    /// Each row's time cell's text in `times`, and its frame.
+    rows: Vec<(std::ops::Range<usize>, EstimateFrame)>,
+    times: Vec<u8>,
+    consumed: u64,
+}
+
+impl Filtered {
+    /// The piece's estimates file rows.
+    fn format(self, n: usize) -> Done {
+        // Room for a row of six actuators (some 210 bytes), so the text
+        // is not moved as it grows.
+        let mut out = Vec::with_capacity(self.rows.len() * 256);
+        for (time, frame) in &self.rows {
+            out.extend_from_slice(self.times.get(time.clone()).unwrap_or_default());
+            estimates::push_row(&mut out, frame, n);
+            out.push(b'\n');
+        }
+        Done::Formatted(self.index, out, self.consumed)
+    }
 }
 
 /// The device's filter and alarm latch across the rows, in order, with
@@ -647,53 +722,72 @@ impl<'a> Output<'a> {
             .map_err(|e| Error::io(self.path, e))
     }
 
-    /// Latches and writes each chunk as its turn comes, holding back those
-    /// that finish early, and gives a credit back for each written;
-    /// returns the rows' totals.
+    /// Filters and latches each stepped piece as its turn comes (handing
+    /// it to the pool to format), writes each formatted piece as its turn
+    /// comes, holding back those that finish early, and gives a credit
+    /// back for each written; returns the rows' totals once the reader's
+    /// last piece is written.
     fn write_in_order(
         mut self,
-        chunks: std::sync::mpsc::Receiver<(usize, Result<Chunk>)>,
+        done: std::sync::mpsc::Receiver<Done>,
+        format: std::sync::mpsc::SyncSender<Task>,
         credits: std::sync::mpsc::SyncSender<()>,
         progress: &Progress,
     ) -> Result<Summary> {
-        let mut waiting = std::collections::BTreeMap::new();
-        let mut next = 0;
-        for (i, chunk) in chunks {
-            waiting.insert(i, chunk);
-            while let Some(chunk) = waiting.remove(&next) {
+        let (mut stepped, mut formatted) = (BTreeMap::new(), BTreeMap::new());
+        let (mut to_filter, mut to_write, mut pieces) = (0, 0, None);
+        for message in done {
+            match message {
+                Done::Stepped(i, chunk) => _ = stepped.insert(i, chunk),
+                Done::Formatted(i, text, consumed) => _ = formatted.insert(i, (text, consumed)),
+                Done::End(n) => pieces = Some(n),
+            }
+            while let Some(chunk) = stepped.remove(&to_filter) {
                 let mut chunk = chunk?;
-                self.latch_alarms(&mut chunk);
-                self.write(&chunk.out)?;
-                progress.set(chunk.consumed);
-                next += 1;
+                if chunk.stepped.is_empty() {
+                    self.latch_alarms(&mut chunk);
+                    formatted.insert(to_filter, (chunk.out, chunk.consumed));
+                } else {
+                    let filtered = self.filter(to_filter, chunk);
+                    // The pool runs until this writer ends.
+                    let _ = format.send(Task::Format(filtered));
+                }
+                to_filter += 1;
+            }
+            while let Some((text, consumed)) = formatted.remove(&to_write) {
+                self.write(&text)?;
+                progress.set(consumed);
+                to_write += 1;
                 // The reader may have ended: nobody to give it to.
                 let _ = credits.send(());
+            }
+            if pieces == Some(to_write) {
+                break;
             }
         }
         self.out.flush().map_err(|e| Error::io(self.path, e))?;
         Ok(self.latch.totals)
     }
 
-    /// The device's filter and latch over the chunk's rows, in order.
-    fn latch_alarms(&mut self, chunk: &mut Chunk) {
-        if !chunk.stepped.is_empty() {
-            let times = std::mem::take(&mut chunk.out);
-            chunk.out.reserve(times.len() * 16);
-            for s in &mut chunk.stepped {
-                self.latch.filter(&s.row, &mut s.estimate);
-                let (frame, verdict) = finish_row(&s.row, &s.estimate, self.n);
-                chunk
-                    .out
-                    .extend_from_slice(times.get(s.time.clone()).unwrap_or_default());
-                let alarm_at = estimates::push_row(&mut chunk.out, &frame, self.n);
-                chunk.out.push(b'\n');
-                let alarm = self.latch.next(&verdict);
-                if let Some(cell) = chunk.out.get_mut(alarm_at) {
-                    *cell = if alarm { b'1' } else { b'0' };
-                }
-            }
-            return;
+    /// The device's filter and latch over a stepped piece's rows, in
+    /// order: its frames, alarms latched, to be formatted.
+    fn filter(&mut self, index: usize, chunk: Chunk) -> Filtered {
+        let rows = chunk.stepped.into_iter().map(|mut s| {
+            self.latch.filter(&s.row, &mut s.estimate);
+            let (mut frame, verdict) = finish_row(&s.row, &s.estimate, self.n);
+            frame.alarm = self.latch.next(&verdict);
+            (s.time, frame)
+        });
+        Filtered {
+            index,
+            rows: rows.collect(),
+            times: chunk.out,
+            consumed: chunk.consumed,
         }
+    }
+
+    /// The device's latch over a formatted piece's rows, in order.
+    fn latch_alarms(&mut self, chunk: &mut Chunk) {
         for v in &chunk.verdicts {
             let alarm = self.latch.next(v);
             if let Some(cell) = chunk.out.get_mut(v.alarm_at) {
@@ -725,7 +819,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn cut_finds_every_comma_at_every_offset() {
+    fn cut_finds_every_comma_used_and_counts_them_all_at_every_offset() {
         // A `-` after a comma, bytes with the high bit set, and commas in
         // every position of an eight-byte word and of the tail after it.
         let pattern: &[u8] = b",-1.5,,\xac\xff,0,\x2d,x,,";
@@ -738,14 +832,19 @@ mod tests {
                     .take(len)
                     .copied()
                     .collect();
-                let mut ends = vec![99];
-                cut(&line, &mut ends);
                 let commas = line.iter().enumerate().filter(|&(_, &b)| b == b',');
                 let expected: Vec<usize> = commas
                     .map(|(i, _)| i)
                     .chain(std::iter::once(line.len()))
                     .collect();
-                assert_eq!(ends, expected, "{:?}", String::from_utf8_lossy(&line));
+                for used in 1..expected.len() + 2 {
+                    let mut ends = vec![99];
+                    let cells = cut(&line, &mut ends, used);
+                    let shown = String::from_utf8_lossy(&line);
+                    assert_eq!(cells, expected.len(), "{shown:?}");
+                    let kept = expected.get(..used).unwrap_or(&expected);
+                    assert_eq!(ends, kept, "{shown:?}, {used} used");
+                }
             }
         }
     }
