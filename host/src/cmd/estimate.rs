@@ -103,26 +103,22 @@ impl Columns {
 /// pay; past the cells used (a lab's reference columns) they are only
 /// counted.
 fn cut(line: &[u8], ends: &mut Vec<usize>, used: usize) -> usize {
-    const COMMAS: u64 = u64::from_ne_bytes([b','; 8]);
-    const LOW7: u64 = u64::from_ne_bytes([0x7f; 8]);
     ends.clear();
-    let mut cells = 1;
     let mut words = line.chunks_exact(8);
     for (k, word) in (&mut words).enumerate() {
-        let mut bytes = [0; 8];
-        bytes.copy_from_slice(word);
-        // Zero where a comma is; then the high bit of each zero byte, exactly
-        // (no carry crosses a byte, unlike the classic has-zero trick).
-        let t = u64::from_le_bytes(bytes) ^ COMMAS;
-        let mut found = !(((t & LOW7) + LOW7) | t | LOW7);
-        // The sum of the bytes' high bits, in the top byte (a popcount
-        // without the instruction, which the baseline x86-64 lacks).
-        cells += ((found >> 7).wrapping_mul(0x0101_0101_0101_0101) >> 56) as usize;
-        while found != 0 && ends.len() < used {
+        let mut found = commas(word);
+        while found != 0 {
             ends.push(8 * k + found.trailing_zeros() as usize / 8);
             found &= found - 1;
         }
+        if ends.len() >= used {
+            break;
+        }
     }
+    // The sum of the bytes' high bits, in the top byte (a popcount
+    // without the instruction, which the baseline x86-64 lacks).
+    let sum = |found: u64| (found >> 7).wrapping_mul(0x0101_0101_0101_0101) >> 56;
+    let mut counted = (&mut words).map(|w| sum(commas(w)) as usize).sum::<usize>();
     let tail = line.len() - words.remainder().len();
     for (i, _) in words
         .remainder()
@@ -130,15 +126,28 @@ fn cut(line: &[u8], ends: &mut Vec<usize>, used: usize) -> usize {
         .enumerate()
         .filter(|&(_, &b)| b == b',')
     {
-        cells += 1;
         if ends.len() < used {
             ends.push(tail + i);
+        } else {
+            counted += 1;
         }
     }
-    if ends.len() < used {
-        ends.push(line.len());
-    }
+    let cells = ends.len() + counted + 1;
+    ends.push(line.len());
+    ends.truncate(used);
     cells
+}
+
+/// The high bit of each byte of `word` that is a comma, exactly (no carry
+/// crosses a byte, unlike the classic has-zero trick).
+fn commas(word: &[u8]) -> u64 {
+    const COMMAS: u64 = u64::from_ne_bytes([b','; 8]);
+    const LOW7: u64 = u64::from_ne_bytes([0x7f; 8]);
+    let mut bytes = [0; 8];
+    bytes.copy_from_slice(word);
+    // Zero where a comma is; then the high bit of each zero byte.
+    let t = u64::from_le_bytes(bytes) ^ COMMAS;
+    !(((t & LOW7) + LOW7) | t | LOW7)
 }
 
 /// Cell `i` (below the cells used) of a line cut by [`cut`].
