@@ -625,8 +625,10 @@ struct Chunk {
 /// A piece filtered and latched in order, to be formatted.
 struct Filtered {
     index: usize,
-    /// Each row's time cell's text in `times`, and its frame.
-    rows: Vec<(std::ops::Range<usize>, EstimateFrame)>,
+    /// The rows, filtered, their times' text in `times`.
+    rows: Vec<Stepped>,
+    /// Each row's latched alarm.
+    alarms: Vec<bool>,
     times: Vec<u8>,
     consumed: u64,
 }
@@ -637,9 +639,11 @@ impl Filtered {
         // Room for a row of six actuators (some 210 bytes), so the text
         // is not moved as it grows.
         let mut out = Vec::with_capacity(self.rows.len() * 256);
-        for (time, frame) in &self.rows {
-            out.extend_from_slice(self.times.get(time.clone()).unwrap_or_default());
-            estimates::push_row(&mut out, frame, n);
+        for (s, &alarm) in self.rows.iter().zip(&self.alarms) {
+            let (mut frame, _) = finish_row(&s.row, &s.estimate, n);
+            frame.alarm = alarm;
+            out.extend_from_slice(self.times.get(s.time.clone()).unwrap_or_default());
+            estimates::push_row(&mut out, &frame, n);
             out.push(b'\n');
         }
         Done::Formatted(self.index, out, self.consumed)
@@ -779,17 +783,17 @@ impl<'a> Output<'a> {
     }
 
     /// The device's filter and latch over a stepped piece's rows, in
-    /// order: its frames, alarms latched, to be formatted.
-    fn filter(&mut self, index: usize, chunk: Chunk) -> Filtered {
-        let rows = chunk.stepped.into_iter().map(|mut s| {
+    /// order: the rows filtered in place and their alarms, to be formatted.
+    fn filter(&mut self, index: usize, mut chunk: Chunk) -> Filtered {
+        let alarms = chunk.stepped.iter_mut().map(|s| {
             self.latch.filter(&s.row, &mut s.estimate);
-            let (mut frame, verdict) = finish_row(&s.row, &s.estimate, self.n);
-            frame.alarm = self.latch.next(&verdict);
-            (s.time, frame)
+            let (_, verdict) = finish_row(&s.row, &s.estimate, self.n);
+            self.latch.next(&verdict)
         });
         Filtered {
             index,
-            rows: rows.collect(),
+            alarms: alarms.collect(),
+            rows: chunk.stepped,
             times: chunk.out,
             consumed: chunk.consumed,
         }
