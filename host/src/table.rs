@@ -109,17 +109,25 @@ impl Header {
 
 /// A number kept from a column of `f64`.
 pub trait Cast {
+    /// Integers below this are exact in `Self` (2 to the precision).
+    const EXACT_BELOW: u64;
+    /// Powers of ten up to this are exact in `Self`.
+    const EXACT_POWER_OF_TEN: usize;
     /// `x` as `Self`, rounded to nearest.
     fn of(x: f64) -> Self;
 }
 
 impl Cast for f64 {
+    const EXACT_BELOW: u64 = 1 << 53;
+    const EXACT_POWER_OF_TEN: usize = 22;
     fn of(x: f64) -> Self {
         x
     }
 }
 
 impl Cast for f32 {
+    const EXACT_BELOW: u64 = 1 << 24;
+    const EXACT_POWER_OF_TEN: usize = 10;
     fn of(x: f64) -> Self {
         x as f32
     }
@@ -138,7 +146,7 @@ pub fn parse_cell<T: fast_float2::FastFloat + Cast>(
     if trimmed.is_empty() {
         return Ok(None);
     }
-    if let Some(x) = short_decimal(trimmed) {
+    if let Some(x) = short_decimal::<T>(trimmed) {
         return Ok(Some(T::of(x)));
     }
     match fast_float2::parse::<T, _>(trimmed) {
@@ -152,12 +160,14 @@ pub fn parse_cell<T: fast_float2::FastFloat + Cast>(
 const SHORT_DIGITS: usize = 15;
 
 /// `-?digits(.digits)?` of at most [`SHORT_DIGITS`] digits, the way a
-/// trial's cells are written, as the quotient of two exact `f64`s: rounded
-/// once, it is the `f64` nearest the decimal, and that rounded to `f32` the
-/// `f32` nearest it (53 ≥ 2·24 + 2 bits: a quotient rounded twice is still
-/// correctly rounded), as the general parser gives them, at a fraction of
-/// its cost. Anything else is `None`, for the general parser.
-fn short_decimal(text: &[u8]) -> Option<f64> {
+/// trial's cells are written, whose digits as an integer `m` and whose
+/// `10^decimals` are both exact in `T`: then `m / 10^decimals` is the
+/// correctly rounded `T` (Clinger's fast path, as the general parser's
+/// own first step). It is divided in `f64`, and for `f32` rounded again:
+/// the quotient of two `f32`s rounded to 53 bits and then to 24 is the
+/// quotient rounded once (53 ≥ 2·24 + 2; Figueroa 1995). Anything else is
+/// `None`, for the general parser.
+fn short_decimal<T: Cast>(text: &[u8]) -> Option<f64> {
     const POW10: [f64; SHORT_DIGITS + 1] = [
         1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
     ];
@@ -186,6 +196,9 @@ fn short_decimal(text: &[u8]) -> Option<f64> {
         None if !digits.is_empty() && digits.len() <= SHORT_DIGITS => 0,
         _ => return None,
     };
+    if m >= T::EXACT_BELOW || decimals > T::EXACT_POWER_OF_TEN {
+        return None;
+    }
     let x = m as f64 / POW10.get(decimals)?;
     Some(if negative { -x } else { x })
 }
@@ -539,7 +552,7 @@ mod tests {
         }
         // The cells of a trial take the short way.
         for text in ["141.2437", "-0.000004", "595.956", "12.34"] {
-            assert!(short_decimal(text.as_bytes()).is_some(), "{text}");
+            assert!(short_decimal::<f32>(text.as_bytes()).is_some(), "{text}");
         }
     }
 
