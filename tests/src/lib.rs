@@ -69,4 +69,5 @@ fn build_otosense() -> PathBuf {
     bin
 }
 
+pub mod errors;
 pub mod robots;

@@ -16,25 +16,10 @@ use std::path::{Path, PathBuf};
 use estimator_core::Settings;
 use otosense::cmd::{calibrate, estimate, evaluate};
 use system_tests::{
+    errors::{Errors, robot_dir},
     robots::{Robot, behaviours, robots},
     sample,
 };
-
-/// Per quantity, the MAE summed over trials weighted by rows, and the
-/// false and missed alarms.
-#[derive(Debug, Default, Clone)]
-struct Errors {
-    mae: std::collections::BTreeMap<String, (f64, f64)>,
-    missed: usize,
-    false_alarms: usize,
-    inside: usize,
-}
-
-impl Errors {
-    fn mae(&self, q: &str) -> f64 {
-        self.mae.get(q).map_or(f64::NAN, |(sum, n)| sum / n)
-    }
-}
 
 fn measure(calibration: &Path, trials: &[PathBuf], dir: &Path, filter: bool) -> Errors {
     let settings = Settings::<f32> {
@@ -48,33 +33,10 @@ fn measure(calibration: &Path, trials: &[PathBuf], dir: &Path, filter: bool) -> 
         estimate::run(calibration, trial, &output, &settings, estimate::Zero::Auto)
             .expect("estimate");
         let e = evaluate::evaluate(&output, trial, &geometry, &settings).expect("evaluate");
-        let n = e.rows as f64;
-        for (q, m) in &e.quantities {
-            let slot = out.mae.entry(q.clone()).or_default();
-            slot.0 += m.mae * n;
-            slot.1 += n;
-        }
-        if let Some(t) = e.tip {
-            let slot = out.mae.entry("tip_mm".into()).or_default();
-            slot.0 += t.mae * n;
-            slot.1 += n;
-        }
-        let a = e.alarm.expect("an alarm check");
-        out.missed += a.missed;
-        out.false_alarms += a.false_alarms;
-        out.inside += a.inside_rows;
+        assert!(e.alarm.is_some(), "{}: an alarm check", trial.display());
+        out.add(&e);
     }
     out
-}
-
-fn robot_dir(root: &Path, name: &str) -> PathBuf {
-    let clean: String = name
-        .chars()
-        .map(|c| if c.is_alphanumeric() { c } else { '_' })
-        .collect();
-    let dir = root.join(clean);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 const QUANTITIES: [&str; 13] = [
@@ -120,7 +82,7 @@ fn the_filter_lowers_the_error_on_every_robot_and_misses_no_unsafe_row() {
         for q in QUANTITIES {
             print!(" {:>8.3}", on.mae(q) / off.mae(q));
         }
-        let share = |e: &Errors| 100.0 * e.false_alarms as f64 / e.inside.max(1) as f64;
+        let share = |e: &Errors| 100.0 * e.false_share();
         println!(" {:>11.2}% {:>11.2}%", share(&off), share(&on));
         for q in QUANTITIES {
             let ratio = on.mae(q) / off.mae(q);

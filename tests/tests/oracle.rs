@@ -30,53 +30,10 @@ use otosense::{
     cmd::{calibrate, estimate, evaluate},
     table::Table,
 };
-use system_tests::robots::{Hysteresis, Noise, Robot, behaviours, robots};
-
-/// Per quantity, the absolute errors summed over rows and the rows; the
-/// contact rows right and all; the bound's alarm counts.
-#[derive(Debug, Default, Clone)]
-struct Errors {
-    mae: BTreeMap<String, (f64, f64)>,
-    contact: (f64, f64),
-    unsafe_rows: usize,
-    missed: usize,
-    inside: usize,
-    false_alarms: usize,
-}
-
-impl Errors {
-    fn mae(&self, q: &str) -> f64 {
-        self.mae.get(q).map_or(f64::NAN, |(sum, n)| sum / n)
-    }
-
-    fn add(&mut self, e: &evaluate::Evaluation) {
-        let n = e.rows as f64;
-        for (q, m) in &e.quantities {
-            let slot = self.mae.entry(q.clone()).or_default();
-            slot.0 += m.mae * n;
-            slot.1 += n;
-        }
-        if let Some(t) = e.tip {
-            let slot = self.mae.entry("tip_mm".into()).or_default();
-            slot.0 += t.mae * n;
-            slot.1 += n;
-        }
-        if let Some(c) = e.contact_accuracy {
-            self.contact.0 += c * n;
-            self.contact.1 += n;
-        }
-        if let Some(a) = e.alarm {
-            self.unsafe_rows += a.unsafe_rows;
-            self.missed += a.missed;
-            self.inside += a.inside_rows;
-            self.false_alarms += a.false_alarms;
-        }
-    }
-
-    fn false_share(&self) -> f64 {
-        self.false_alarms as f64 / self.inside.max(1) as f64
-    }
-}
+use system_tests::{
+    errors::{Errors, robot_dir},
+    robots::{Hysteresis, Noise, Robot, behaviours, robots},
+};
 
 /// The three estimators compared, in the tables' order.
 const ESTIMATORS: [&str; 3] = ["oracle", "off", "on"];
@@ -194,16 +151,6 @@ fn quiet(mut r: Robot) -> Robot {
     r
 }
 
-fn robot_dir(root: &Path, name: &str) -> PathBuf {
-    let clean: String = name
-        .chars()
-        .map(|c| if c.is_alphanumeric() { c } else { '_' })
-        .collect();
-    let dir = root.join(clean);
-    std::fs::create_dir_all(&dir).expect("a robot's directory");
-    dir
-}
-
 fn print_table(name: &str, floor: [f64; 2], table: &Table3) {
     println!(
         "\n== {name}: MAE against the truth; F/T reference's own MAE fx {:.3} mN, fy {:.3} mN",
@@ -225,7 +172,7 @@ fn print_table(name: &str, floor: [f64; 2], table: &Table3) {
         for (label, runs) in ESTIMATORS.iter().zip(runs) {
             println!(
                 "{kind:<6} {label:<8} contact {:>7.3} %  false alarms {:>6.2} % ({} of {})  missed {} of {}",
-                100.0 * runs.contact.0 / runs.contact.1.max(1.0),
+                100.0 * runs.contact_accuracy(),
                 100.0 * runs.false_share(),
                 runs.false_alarms,
                 runs.inside,
@@ -361,7 +308,7 @@ fn otosense_against_an_oracle_of_each_robots_true_functions() {
                 range(FORCES),
                 range(FORCES.end..TORQUES.start),
                 range(TORQUES),
-                100.0 * on.contact.0 / on.contact.1.max(1.0),
+                100.0 * on.contact_accuracy(),
                 100.0 * on.false_share()
             ));
             for (k, q) in QUANTITIES.iter().enumerate() {
