@@ -20,7 +20,7 @@ use estimator_core::{
 };
 use protocol::{
     EstimateFrame,
-    status::{Fault, parse_status_names},
+    status::{Fault, parse_status_names, status_word},
 };
 use rayon::prelude::*;
 
@@ -449,7 +449,7 @@ impl<'a> Trial<'a> {
         let totals = std::thread::scope(|scope| {
             let format_tx = task_tx.clone();
             let writer = scope.spawn(|| {
-                let mut out = Output::new(tmp.as_file(), output, *settings, from_boot, cols.n);
+                let mut out = Output::new(tmp.as_file(), output, *settings, from_boot);
                 out.write(header_line.as_bytes())?;
                 out.write_in_order(done_rx, format_tx, credit_tx, &progress)
             });
@@ -589,15 +589,25 @@ struct Stepped {
 /// frame the device sends (its alarm still to latch), and the verdict the
 /// latch needs (`alarm_at` 0).
 fn finish_row(row: &Row, e: &Estimate<f32>, n: usize) -> (EstimateFrame, Verdict) {
+    (frame(row, e, n), verdict(row, e))
+}
+
+/// A row's frame, its alarm still to latch.
+fn frame(row: &Row, e: &Estimate<f32>, n: usize) -> EstimateFrame {
     // The alarm is latched afterwards, in order.
-    let frame = EstimateFrame::of_estimate(&row.reading, e, n, row.recorded, false);
-    let verdict = Verdict {
+    EstimateFrame::of_estimate(&row.reading, e, n, row.recorded, false)
+}
+
+/// What the latch needs of a row's estimate, without its frame (the
+/// in-order writer needs only this; the pool makes the frame).
+fn verdict(row: &Row, e: &Estimate<f32>) -> Verdict {
+    Verdict {
         alarm_at: 0,
         unsafe_or_untrusted: e.alarm || !row.recorded.is_empty(),
         tip_mm: e.tip_mm,
-        faulty: frame.status != 0,
-    };
-    (frame, verdict)
+        // The frame's status word.
+        faulty: status_word(e.status, row.recorded) != 0,
+    }
 }
 
 /// What a row's estimate depends on of the rows before it, kept as the
@@ -640,7 +650,7 @@ impl Filtered {
         // is not moved as it grows.
         let mut out = Vec::with_capacity(self.rows.len() * 256);
         for (s, &alarm) in self.rows.iter().zip(&self.alarms) {
-            let (mut frame, _) = finish_row(&s.row, &s.estimate, n);
+            let mut frame = frame(&s.row, &s.estimate, n);
             frame.alarm = alarm;
             out.extend_from_slice(self.times.get(s.time.clone()).unwrap_or_default());
             estimates::push_row(&mut out, &frame, n);
@@ -708,8 +718,6 @@ struct Output<'a> {
     out: std::io::BufWriter<&'a std::fs::File>,
     path: &'a Path,
     latch: Latch,
-    /// Number of actuators.
-    n: usize,
 }
 
 impl<'a> Output<'a> {
@@ -719,13 +727,11 @@ impl<'a> Output<'a> {
         path: &'a Path,
         settings: Settings<f32>,
         from_boot: bool,
-        n: usize,
     ) -> Self {
         Self {
             out: std::io::BufWriter::with_capacity(1 << 20, file),
             path,
             latch: Latch::new(settings, from_boot),
-            n,
         }
     }
 
@@ -787,8 +793,7 @@ impl<'a> Output<'a> {
     fn filter(&mut self, index: usize, mut chunk: Chunk) -> Filtered {
         let alarms = chunk.stepped.iter_mut().map(|s| {
             self.latch.filter(&s.row, &mut s.estimate);
-            let (_, verdict) = finish_row(&s.row, &s.estimate, self.n);
-            self.latch.next(&verdict)
+            self.latch.next(&verdict(&s.row, &s.estimate))
         });
         Filtered {
             index,
