@@ -11,8 +11,8 @@ mod vectors;
 use std::{error::Error, fs, io::Read, path::Path};
 
 use estimator_core::{
-    Actuator, Calibration, Curve, Estimator, Filter, History, MAX_ACTUATORS, Preload, Reading,
-    Settings, Status, calibration::CALIBRATION_VERSION, filter,
+    Actuator, Calibration, ContactState, Curve, Estimator, Filter, History, MAX_ACTUATORS, Preload,
+    Reading, Settings, Status, calibration::CALIBRATION_VERSION, filter,
 };
 use heapless::String;
 use vectors::{CalibrationVector, Outcome, StepVector, Validation, frame};
@@ -89,13 +89,17 @@ fn main() -> Result<()> {
         .cloned()
         .ok_or("trans_1 has no row 1002")?;
     let first = Case::new(0, None, typical.label.clone(), typical.reading);
-    cases.push(first.with(typical.preload.clone()).filtered(&typical));
+    cases.push(
+        first
+            .with(typical.preload.clone(), typical.contact)
+            .filtered(&typical),
+    );
     for (i, row) in rows.into_iter().enumerate() {
         // Every fifth row with the paper's threshold of 0 mN, the rest with
         // the noise floors; every third with the volumes moving.
         let threshold = (i % 5 == 4).then_some(0.0);
         let case = Case::new(0, threshold, row.label.clone(), row.reading);
-        let mut case = case.with(row.preload.clone()).filtered(&row);
+        let mut case = case.with(row.preload.clone(), row.contact).filtered(&row);
         if i % 3 == 1 {
             case.moving = ALL_MOVING;
         }
@@ -148,6 +152,8 @@ struct Case {
     reading: Reading<f32>,
     /// The preloads learnt before this reading.
     preload: Preload<f32>,
+    /// The contact history before this reading.
+    contact: ContactState,
     /// The filter's state before this reading.
     filter: Filter<f32>,
     /// Microseconds since the reading before.
@@ -170,14 +176,19 @@ impl Case {
             label: label.into(),
             reading,
             preload: Preload::default(),
+            contact: ContactState::default(),
             filter: Filter::default(),
             elapsed_us: SAMPLE_PERIOD_US,
             must: None,
         }
     }
 
-    fn with(self, preload: Preload<f32>) -> Self {
-        Self { preload, ..self }
+    fn with(self, preload: Preload<f32>, contact: ContactState) -> Self {
+        Self {
+            preload,
+            contact,
+            ..self
+        }
     }
 
     /// With the filter's state the trial's rows before left.
@@ -227,7 +238,14 @@ impl Case {
             pressures_kpa: self.reading.pressures_kpa.map(f64::from),
         };
         let mut after = self.preload.clone();
-        let mut host = device.step(&settings, &self.reading, self.moving, &mut after);
+        let mut contact_after = self.contact;
+        let mut host = device.step(
+            &settings,
+            &self.reading,
+            self.moving,
+            &mut after,
+            &mut contact_after,
+        );
         let mut filter_after = self.filter.clone();
         filter_after.apply(&settings, self.elapsed_us, &mut host);
         if let Some((status, alarm)) = self.must
@@ -256,6 +274,7 @@ impl Case {
                     &reading64,
                     self.moving,
                     &mut self.preload.cast(),
+                    &mut { self.contact },
                 );
                 self.filter
                     .cast::<f64>()
@@ -264,6 +283,8 @@ impl Case {
             }),
             preload: self.preload.clone(),
             preload_after: after,
+            contact: self.contact,
+            contact_after,
             filter: self.filter.clone(),
             elapsed_us: self.elapsed_us,
             filter_after,
@@ -292,12 +313,14 @@ fn vector_trials() -> Result<Vec<&'static str>> {
 const SAMPLE_PERIOD_US: u32 = 10_000;
 
 /// A trial row: its label, its reading, and the state the rows before it
-/// left (the preloads learnt, the filter) with the time since the last.
+/// left (the preloads learnt, the contact history, the filter) with the
+/// time since the last.
 #[derive(Clone)]
 struct TrialRow {
     label: std::string::String,
     reading: Reading<f32>,
     preload: Preload<f32>,
+    contact: ContactState,
     filter: Filter<f32>,
     elapsed_us: u32,
 }
@@ -349,7 +372,11 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
             let t_s: f64 = cells.get(t).ok_or("no t_s")?.trim().parse()?;
             let elapsed_us = filter::elapsed_us(last_t_s, t_s);
             last_t_s = Some(t_s);
-            let before = (history.preload().clone(), filter.clone());
+            let before = (
+                history.preload().clone(),
+                *history.contact(),
+                filter.clone(),
+            );
             let mut e = history.step(estimator, &Settings::default(), &reading);
             filter.apply(&Settings::default(), elapsed_us, &mut e);
             if !picked(index) {
@@ -360,7 +387,8 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
                 label: format!("{name} row {}", index + 2),
                 reading,
                 preload: before.0,
-                filter: before.1,
+                contact: before.1,
+                filter: before.2,
                 elapsed_us,
             });
         }
@@ -586,11 +614,11 @@ fn contact_loss_cases(
     for _ in 0..2 * estimator_core::motion::MOVED_READINGS {
         history.step(device, &Settings::default(), typical);
     }
-    let learnt = history.preload().clone();
+    let (learnt, held) = (history.preload().clone(), *history.contact());
     if learnt.learnt().is_none() {
         return Err("the typical reading learnt no preloads".into());
     }
-    let known = |label: &str, r: Reading<f32>| case(label, r).with(learnt.clone());
+    let known = |label: &str, r: Reading<f32>| case(label, r).with(learnt.clone(), held);
     Ok(vec![
         case("lost 4", free(&[3], &|_| 0.0)).must_status(Status::empty()),
         case("lost 4, well below", free(&[3], &|_| -200.0)).must_status(Status::empty()),

@@ -4,7 +4,7 @@
 //! as the device runs it and in f64. Target: under 1 µs.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use estimator_core::{Calibration, Estimator, Preload, Reading, Real, Settings};
+use estimator_core::{Calibration, ContactState, Estimator, Preload, Reading, Real, Settings};
 use std::hint::black_box;
 
 /// `trans_1.csv` line 1002: volumes (µL), then pressures (kPa).
@@ -33,15 +33,30 @@ fn bench<T: Real>(c: &mut Criterion, name: &str, calibration: Calibration<T>) {
     let estimator = Estimator::new(calibration).expect("the sample calibration is valid");
     let settings = Settings::<T>::default();
     let reading = reading::<T>();
-    let e = estimator.step(&settings, &reading, 0, &mut Preload::default());
+    let e = estimator.step(
+        &settings,
+        &reading,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     // The full path: every actuator in contact, K solved, no flag.
     assert_eq!(u32::from(e.contact), (1 << 6) - 1);
     assert!(e.status.is_empty() && e.tip_mm.is_finite());
     // One window across the calls, as the device keeps it: each call ticks
     // it and learns this row (a fresh window per call would time its making).
     let mut preload = Preload::default();
+    let mut contact = ContactState::default();
     c.benchmark_group("step").bench_function(name, |b| {
-        b.iter(|| estimator.step(black_box(&settings), black_box(&reading), 0, &mut preload))
+        b.iter(|| {
+            estimator.step(
+                black_box(&settings),
+                black_box(&reading),
+                0,
+                &mut preload,
+                &mut contact,
+            )
+        })
     });
 }
 

@@ -13,6 +13,7 @@ use crate::{
     MAX_ACTUATORS, Real, Settings,
     bound::{self, ActuatorError, TIP_BOUND_Z},
     calibration::{Actuator, Calibration, CalibrationError},
+    contact::{self, ContactState},
     error_model::errors_at,
     geometry::Geometry,
     ldlt::Ldlt4,
@@ -123,7 +124,8 @@ pub struct Deflection<T: Real> {
 /// What one step infers. NaN marks a value that could not be computed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimate<T: Real> {
-    /// Bit `i` set: actuator `i + 1` is in contact.
+    /// Bit `i` set: actuator `i + 1` is in contact (eq. 10 with its
+    /// history, [`crate::contact`]).
     pub contact: u8,
     /// Actuator forces (mN), first `n` entries; NaN where the reading was bad.
     pub forces_mn: [T; MAX_ACTUATORS],
@@ -320,6 +322,8 @@ impl<T: Real> Estimator<T> {
     /// pressure then has its hysteresis in its variance. `preload` is the
     /// window of preloads learnt ([`crate::preload`]): the step takes this
     /// reading into it, and learns from it where every actuator holds.
+    /// `contact` is each actuator's contact history ([`crate::contact`]):
+    /// the step decides contact with it, and takes this reading into it.
     ///
     /// An actuator that has lost the lumen pushes nothing and holds
     /// nothing: the step is sure one holds when its force is above the
@@ -345,6 +349,7 @@ impl<T: Real> Estimator<T> {
         reading: &Reading<T>,
         moving: u8,
         preload: &mut Preload<T>,
+        contact_state: &mut ContactState,
     ) -> Estimate<T> {
         preload.tick(moving);
         let nan = T::nan();
@@ -363,6 +368,8 @@ impl<T: Real> Estimator<T> {
         let mut errors: Vec<ActuatorError<T>, MAX_ACTUATORS> = Vec::new();
         let [pmin, pmax] = self.calibration.sensor_range_kpa;
         let hold_z2 = T::of(HOLD_Z * HOLD_Z);
+        let band_z2 = T::of(contact::BAND_Z * contact::BAND_Z);
+        let since_above = contact_state.slots();
         // The shared offset at rest (bound.rs): the least shared part any
         // touching actuator shows, and each touching one's `a`.
         let mut shared_kpa = T::of(f64::INFINITY);
@@ -372,16 +379,17 @@ impl<T: Real> Estimator<T> {
             .iter_mut()
             .zip(noise_mn2.iter_mut())
             .zip(held.iter_mut().zip(stiffness.iter_mut()));
-        for (i, ((a, ((&v, &p), ((force, noise), (held_k, k)))), &ambient)) in self
+        for (i, ((a, ((&v, &p), ((force, noise), (held_k, k)))), (&ambient, since))) in self
             .calibration
             .actuators
             .iter()
             .zip(inputs.zip(slots))
-            .zip(&self.ambient_kpa)
+            .zip(self.ambient_kpa.iter().zip(since_above.iter_mut()))
             .enumerate()
         {
             if !(v.is_finite() && p.is_finite() && p >= pmin && p <= pmax) {
                 status |= Status::SENSOR_FAULT;
+                ContactState::forget(since);
                 continue;
             }
             let [lo, hi] = a.volume_range_ul;
@@ -393,36 +401,39 @@ impl<T: Real> Estimator<T> {
             // eq. 10, with the noise floor as the default threshold
             let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);
             let above = f_raw - threshold;
-            let touching = above > T::zero();
-            if touching {
-                contact |= 1 << i;
-                *force = f_raw;
-            } else {
-                *force = T::zero();
-            }
+            let row_touching = above > T::zero();
             let bit = 1u8 << i;
             // Without an error model the rule alone decides (and the alarm
             // is up for `no_error_model`).
+            let mut touching = row_touching;
             let mut holds = touching;
             // The errors of eq. 4 and of `a`, at this volume.
             match errors_at(&a.error_model, v) {
                 Some(e) => {
+                    let a2 = transmission * transmission;
+                    let white_mn2 = a2 * e.noise_kpa2;
+                    // Below the threshold, within the band: its history.
+                    let below = above * above > band_z2 * white_mn2;
+                    touching = ContactState::decide(since, row_touching, below, settings.filter);
                     let mut pressure_kpa2 = e.pressure_kpa2;
                     if moving & bit != 0 {
                         pressure_kpa2 += e.hysteresis_kpa2;
                     }
-                    let a2 = transmission * transmission;
                     let raw = a2 * pressure_kpa2 + p_ext * p_ext * e.transmission + e.force_mn2;
                     // Out of contact the force is 0 whatever the noise:
                     // its variance is all kept as it is.
-                    *noise = if touching {
-                        a2 * e.noise_kpa2
+                    *noise = if touching { white_mn2 } else { T::zero() };
+                    // A decision held against the row's rule: the force
+                    // is `f_raw` or 0 where the truth may be the other,
+                    // and the variance counts either.
+                    let force_mn2 = if touching == row_touching {
+                        bound::force_variance(touching, f_raw, raw)
                     } else {
-                        T::zero()
+                        raw + f_raw * f_raw
                     };
                     // At most one per actuator: the capacity holds them all.
                     let _ = errors.push(ActuatorError {
-                        force_mn2: bound::force_variance(touching, f_raw, raw),
+                        force_mn2,
                         noise_mn2: *noise,
                         stiffness: e.stiffness,
                         shared_mn: T::zero(),
@@ -436,7 +447,8 @@ impl<T: Real> Estimator<T> {
                         }
                     }
                     // Contact with its uncertainty: sure only beyond HOLD_Z
-                    // deviations of the force (NaN: not sure).
+                    // deviations of the force (NaN: not sure); so beyond
+                    // the band, where the row decides alone.
                     holds = touching && above * above > hold_z2 * raw;
                     // A membrane off the wall still reads up to about what
                     // a free one reads, its noise floor, plus what the
@@ -447,7 +459,16 @@ impl<T: Real> Estimator<T> {
                         spring_bits |= bit;
                     }
                 }
-                None => status |= Status::NO_ERROR_MODEL,
+                None => {
+                    status |= Status::NO_ERROR_MODEL;
+                    ContactState::forget(since);
+                }
+            }
+            if touching {
+                contact |= bit;
+                *force = f_raw;
+            } else {
+                *force = T::zero();
             }
             *k = a.stiffness_n_per_mm.eval(v);
             if holds {
@@ -495,43 +516,42 @@ impl<T: Real> Estimator<T> {
             None
         };
         let mut w_sure = w;
-        // The errors as they are, for the part of the preloads' error that
-        // persists from the rows they were learnt on (see below).
-        let persistent = learnt.is_some().then(|| errors.clone());
         if let Some(p) = &learnt {
-            // `Σ_A hᵢ fᵢ + Σ_{j∉A} hⱼ pⱼ`, and `pⱼ`'s error for `fⱼ`'s (the
-            // ends below then use `errors` no more).
+            // `Σ_A hᵢ fᵢ + Σ_{j∉A} hⱼ pⱼ`
             let mut f_a = forces_mn;
-            let learnt_j = p.preload_mn.iter().zip(&p.variance_mn2);
-            for (i, ((f, e), (&pj, &var))) in f_a
-                .iter_mut()
-                .zip(errors.iter_mut())
-                .zip(learnt_j)
-                .enumerate()
-            {
+            for (i, (f, &pj)) in f_a.iter_mut().zip(&p.preload_mn).enumerate() {
                 if held_bits & (1 << i) == 0 {
                     *f = pj;
-                    e.force_mn2 = var;
-                    e.shared_mn = T::zero();
                 }
             }
             w_sure = self.geometry.wrench(f_a.get(..n).unwrap_or(&[]));
         }
-        let errors = errors.as_slice();
         let w_n = w * milli;
         let sure = self.solve(&held, &(w_sure * milli));
         let two_ends = held_bits != every && (learnt.is_none() || sure.is_none());
         let all = two_ends.then(|| self.solve(&stiffness, &w_n));
+        let lever = settings.lever_mm;
         // An error that persists from the learning rows to now (an offset at
         // rest, a stiffness) enters `p` and `f_A` alike and then leaves
-        // exactly the error all holding would have, `K⁻¹ H δf`; one that
-        // does not (noise) enters as the spread of the sure end counts it.
-        // The bound carries both.
-        let persistent = match (persistent, &sure) {
-            (Some(e), Some(_)) => self.solve(&stiffness, &w_n).map(|(ldlt, _)| (ldlt, e)),
-            _ => None,
-        };
-        let lever = settings.lever_mm;
+        // exactly the error all holding would have, `K⁻¹ H δf`, carried
+        // with the errors as they are; one that does not (noise) enters as
+        // the spread of the sure end counts it, with `pⱼ`'s error for
+        // `fⱼ`'s (the ends below use these). The bound carries both.
+        let mut persistent = None;
+        if let (Some(p), Some((_, u))) = (&learnt, &sure) {
+            if let Some((full, _)) = &self.solve(&stiffness, &w_n) {
+                let rows = self.geometry.rows();
+                persistent = Some(bound::spread(rows, full, u, &errors, every, lever));
+            }
+            let learnt_j = p.variance_mn2.iter();
+            for (i, (e, &var)) in errors.iter_mut().zip(learnt_j).enumerate() {
+                if held_bits & (1 << i) == 0 {
+                    e.force_mn2 = var;
+                    e.shared_mn = T::zero();
+                }
+            }
+        }
+        let errors = errors.as_slice();
         // The ends refer to the factorisations where they lie: moved, each
         // would be copied.
         let mut ends: [Option<End<'_, T>>; 2] = [None, None];
@@ -576,8 +596,7 @@ impl<T: Real> Estimator<T> {
             for End { ldlt, u, in_k } in ends.iter().flatten() {
                 let rows = self.geometry.rows();
                 let mut spread = bound::spread(rows, ldlt, u, errors, *in_k, lever);
-                if let Some((full, e)) = &persistent {
-                    let more = bound::spread(rows, full, u, e, every, lever);
+                if let Some(more) = &persistent {
                     spread.deflection += more.deflection;
                     for (a, b) in spread.tip.iter_mut().zip(more.tip) {
                         *a += b;
@@ -630,7 +649,9 @@ impl<T: Real> Estimator<T> {
     }
 
     /// `K = H diag(k) Hᵀ` factored and `u = K⁻¹ w` (eqs. 8–9); `None`
-    /// where `K` is not positive definite or too ill-conditioned.
+    /// where `K` is not positive definite or too ill-conditioned. Inlined,
+    /// as the factorisations it checks: apart, the step copies them.
+    #[inline(always)]
     fn solve(&self, k: &[T; MAX_ACTUATORS], w_n: &Vector4<T>) -> Option<(Ldlt4<T>, Vector4<T>)> {
         let k_task = self.geometry.stiffness(k.get(..self.len()).unwrap_or(&[]));
         // Built where it is returned: a factorisation moved is copied

@@ -1,12 +1,13 @@
 //! What a row's estimate depends on of the rows before it, kept the same
 //! way on the device, in `estimate` and on the M7: the volumes' motion,
-//! the plausibility monitor and the learnt preloads. Each is a function of
+//! the plausibility monitor, the learnt preloads and the contact history. Each is a function of
 //! a bounded window of past readings, so a replay cut into chunks gives
 //! the rows of the whole after [`LEAD_IN`] readings of lead-in, each taken
 //! with [`History::step`] as the device takes it.
 
 use crate::{
     Estimate, Estimator, Reading, Real, Settings,
+    contact::ContactState,
     motion::Motion,
     plausibility,
     plausibility::Plausibility,
@@ -24,6 +25,7 @@ pub struct History<T: Real> {
     motion: Motion<T>,
     plausibility: Plausibility<T>,
     preload: Preload<T>,
+    contact: ContactState,
 }
 
 impl<T: Real> History<T> {
@@ -36,7 +38,13 @@ impl<T: Real> History<T> {
         reading: &Reading<T>,
     ) -> Estimate<T> {
         let moving = self.motion.update(reading);
-        let mut e = estimator.step(settings, reading, moving, &mut self.preload);
+        let mut e = estimator.step(
+            settings,
+            reading,
+            moving,
+            &mut self.preload,
+            &mut self.contact,
+        );
         e.flag(self.plausibility.check(estimator, reading));
         e
     }
@@ -44,5 +52,10 @@ impl<T: Real> History<T> {
     /// The preloads learnt so far (the M7's vectors take them as input).
     pub fn preload(&self) -> &Preload<T> {
         &self.preload
+    }
+
+    /// The contact history so far (the M7's vectors take it as input).
+    pub fn contact(&self) -> &ContactState {
+        &self.contact
     }
 }

@@ -66,6 +66,7 @@ impl<T: Real> Ldlt4<T> {
     }
 
     /// The diagonal of `A⁻¹`: `(A⁻¹)ᵢᵢ = Σⱼ (L⁻¹)ⱼᵢ² / dⱼ`.
+    #[inline(always)]
     pub fn inverse_diagonal(&self) -> Vector4<T> {
         // M = L⁻¹, unit lower triangular, by forward substitution.
         let mut m = Matrix4::identity();
@@ -91,6 +92,8 @@ impl<T: Real> Ldlt4<T> {
     /// diagonal scaling to unit diagonal (so that it does not depend on mixing
     /// mm and rad): `n · Σᵢ aᵢᵢ (A⁻¹)ᵢᵢ ≥ λmax/λmin` of the scaled matrix.
     /// Equal to 16 for a diagonal matrix, at most 16× the true condition number.
+    /// Inlined: called apart, the step copies each factorisation it checks.
+    #[inline(always)]
     pub fn condition_bound(&self, a: &Matrix4<T>) -> T {
         let inv = self.inverse_diagonal();
         let trace: T = (0..4).fold(T::zero(), |s, i| s + a[(i, i)] * inv[i]);

@@ -12,6 +12,7 @@
 //! - [`calibration`]: the per-actuator model and its validation.
 //! - [`error_model`]: what calibration measured of the errors, per loading level.
 //! - [`estimate`]: the step and its status flags.
+//! - [`contact`]: contact decided with its history (a Schmitt trigger).
 //! - [`bound`]: the errors carried through the step to the tip's bound.
 //! - [`settings`]: the contact threshold and the alarm's geometry, checked.
 //! - [`alarm`]: the alarm rule's latch, the same on the device and offline.
@@ -29,6 +30,7 @@
 pub mod alarm;
 pub mod bound;
 pub mod calibration;
+pub mod contact;
 pub mod curve;
 pub mod error_model;
 pub mod estimate;
@@ -46,6 +48,7 @@ pub mod zeroing;
 
 pub use alarm::AlarmLatch;
 pub use calibration::{Actuator, Calibration, CalibrationError};
+pub use contact::ContactState;
 pub use curve::Curve;
 pub use error_model::ErrorLevel;
 pub use estimate::{

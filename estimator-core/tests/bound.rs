@@ -5,7 +5,7 @@
 mod common;
 
 use common::{error_model, paper_calibration, reading_for};
-use estimator_core::{AlarmLatch, Estimator, Preload, Settings, Status, bound};
+use estimator_core::{AlarmLatch, ContactState, Estimator, Preload, Settings, Status, bound};
 
 /// A deterministic standard normal (Box–Muller on a 64-bit LCG).
 struct Normal(u64);
@@ -53,7 +53,13 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
         ..Settings::default()
     };
     let clean = reading_for(&est, VOLUME_UL, &TILTED);
-    let truth = est.step(&settings, &clean, 0, &mut Preload::default());
+    let truth = est.step(
+        &settings,
+        &clean,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert!(
         truth.tip_mm > 1.0 && truth.tip_mm < 1.45,
         "{}",
@@ -69,7 +75,13 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
         for p in r.pressures_kpa.iter_mut().take(6) {
             *p += sigma * normal.sample();
         }
-        let e = est.step(&settings, &r, 0, &mut Preload::default());
+        let e = est.step(
+            &settings,
+            &r,
+            0,
+            &mut Preload::default(),
+            &mut ContactState::default(),
+        );
         assert_eq!(e.status, Status::empty());
         covered += usize::from(truth.tip_mm <= e.tip_bound_mm);
         covered_alarm += usize::from(truth.tip_mm <= e.alarm_bound_mm);
@@ -98,7 +110,13 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
     // In contact the force is linear in the pressure: the wrench's SD is exact.
     let spread_fx = (sum_fx2 / n as f64).sqrt();
     let sd_fx = est
-        .step(&settings, &clean, 0, &mut Preload::default())
+        .step(
+            &settings,
+            &clean,
+            0,
+            &mut Preload::default(),
+            &mut ContactState::default(),
+        )
         .wrench_sd
         .fx_mn;
     assert!(
@@ -116,6 +134,7 @@ fn the_wrench_sd_is_the_pressure_noise_through_a_and_h() {
         &reading_for(&est, VOLUME_UL, &TILTED),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     let mut var_fx = 0.0;
     for (a, h) in est
@@ -144,6 +163,7 @@ fn each_error_source_widens_the_bound() {
             &reading_for(&est, VOLUME_UL, &TILTED),
             0,
             &mut Preload::default(),
+            &mut ContactState::default(),
         )
     };
     let bound_with = |edit: &dyn Fn(&mut estimator_core::ErrorLevel<f64>)| on(6, edit);
@@ -198,8 +218,15 @@ fn a_shared_offset_at_rest_is_carried_as_the_one_offset_it_is() {
     };
     let (shared, own) = (with(true), with(false));
     let reading = reading_for(&shared, VOLUME_UL, &TILTED);
-    let step =
-        |est: &Estimator<f64>, r, moving| est.step(&settings, r, moving, &mut Preload::default());
+    let step = |est: &Estimator<f64>, r, moving| {
+        est.step(
+            &settings,
+            r,
+            moving,
+            &mut Preload::default(),
+            &mut ContactState::default(),
+        )
+    };
     let at_rest = step(&shared, &reading, 0);
     // The offset realised: every pressure `c` above its curve. The shared
     // term's deviations are exactly how far that moves the deflection.
@@ -252,6 +279,7 @@ fn a_light_contact_below_the_threshold_widens_the_bound() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     forces[0] = 0.8 * threshold;
     let light = est.step(
@@ -259,6 +287,7 @@ fn a_light_contact_below_the_threshold_widens_the_bound() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     // Both read out of contact, with the same estimate...
     assert_eq!(free.contact & 1, 0);
@@ -332,6 +361,7 @@ fn without_an_error_model_the_bound_is_refused_and_the_alarm_stays_up() {
         &reading_for(&est, VOLUME_UL, &[450.0; 6]),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::NO_ERROR_MODEL);
     assert!(

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{paper_calibration, reading_for};
-use estimator_core::{Estimate, Estimator, Preload, Settings, Status, tip_vector_mm};
+use estimator_core::{ContactState, Estimate, Estimator, Preload, Settings, Status, tip_vector_mm};
 use nalgebra::Vector4;
 
 const VOLUME_UL: f64 = 500.0;
@@ -67,6 +67,7 @@ fn a_lost_actuator_leaves_the_robot_between_the_two_ends_and_under_the_bound() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::empty());
     assert_eq!(e.contact, 0b11_0111);
@@ -101,6 +102,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::empty());
     assert_eq!(e.contact, 0b11_1111);
@@ -119,6 +121,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     let (_, tip_a) = solved(&est, &e, &holding);
     let (ub, tip_b) = solved(&est, &e, &[true; 6]);
@@ -131,6 +134,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     let (u, _) = solved(&est, &e, &[true; 6]);
     assert!((deflection(&e) - u).norm() < 1e-9);
@@ -148,6 +152,7 @@ fn a_ring_off_the_wall_cannot_hold_the_tilt_and_raises_the_alarm() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm);
@@ -159,6 +164,7 @@ fn a_ring_off_the_wall_cannot_hold_the_tilt_and_raises_the_alarm() {
         &reading_for(&est, VOLUME_UL, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm && e.tip_bound_mm.is_nan());
@@ -174,6 +180,7 @@ fn nothing_pressed_holds_nothing() {
         &reading_for(&est, VOLUME_UL, &[0.0; 6]),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm);
@@ -187,6 +194,7 @@ fn nothing_pressed_holds_nothing() {
         &reading_for(&est, VOLUME_UL, &PUSHED),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::CONTACT_LOST);
     assert!(e.alarm && e.tip_bound_mm.is_nan());

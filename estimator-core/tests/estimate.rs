@@ -4,7 +4,7 @@ mod common;
 
 use common::{actuator, paper_calibration, reading_for};
 use estimator_core::{
-    CalibrationError, Estimator, MAX_ACTUATORS, Preload, Reading, Settings, Status,
+    CalibrationError, ContactState, Estimator, MAX_ACTUATORS, Preload, Reading, Settings, Status,
     calibration::Field,
     curve::CurveError,
     error_model::ErrorModelError,
@@ -26,6 +26,7 @@ fn forces_are_recovered_and_give_the_wrench_and_deflection() {
         &reading_for(&est, 600.0, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.status, Status::empty());
     assert_eq!(e.contact, 0b11_1111);
@@ -65,6 +66,7 @@ fn contact_needs_force_above_the_threshold() {
         &reading_for(&est, 400.0, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.contact, 0b01_0010);
     assert_eq!(e.forces_mn[0], 0.0, "below the floor reads as no contact");
@@ -80,6 +82,7 @@ fn contact_needs_force_above_the_threshold() {
         &reading_for(&est, 400.0, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert_eq!(e.contact, 0b11_0011);
 }
@@ -96,6 +99,7 @@ fn unsafe_tip_raises_the_alarm() {
         &reading_for(&est, 300.0, &forces),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     assert!(e.status.is_empty());
     assert!(e.tip_mm > 1.45, "{}", e.tip_mm);
@@ -110,7 +114,8 @@ fn unsafe_tip_raises_the_alarm() {
             &between,
             &reading_for(&est, 300.0, &forces),
             0,
-            &mut Preload::default()
+            &mut Preload::default(),
+            &mut ContactState::default()
         )
         .alarm
     );
@@ -123,7 +128,8 @@ fn unsafe_tip_raises_the_alarm() {
             &lenient,
             &reading_for(&est, 300.0, &forces),
             0,
-            &mut Preload::default()
+            &mut Preload::default(),
+            &mut ContactState::default()
         )
         .alarm
     );
@@ -134,7 +140,13 @@ fn a_missing_reading_is_a_sensor_fault() {
     let est = estimator();
     let mut r = reading_for(&est, 500.0, &[100.0; 6]);
     r.pressures_kpa[3] = f64::NAN;
-    let e = est.step(&Settings::default(), &r, 0, &mut Preload::default());
+    let e = est.step(
+        &Settings::default(),
+        &r,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert!(e.status.contains(Status::SENSOR_FAULT));
     assert!(e.alarm);
     assert!(e.forces_mn[3].is_nan());
@@ -146,16 +158,28 @@ fn a_missing_reading_is_a_sensor_fault() {
     // Outside the sensor's range is a fault too.
     r.pressures_kpa[3] = 200.0;
     assert!(
-        est.step(&Settings::default(), &r, 0, &mut Preload::default())
-            .status
-            .contains(Status::SENSOR_FAULT)
+        est.step(
+            &Settings::default(),
+            &r,
+            0,
+            &mut Preload::default(),
+            &mut ContactState::default()
+        )
+        .status
+        .contains(Status::SENSOR_FAULT)
     );
     r.pressures_kpa[3] = 120.0;
     r.volumes_ul[2] = f64::INFINITY;
     assert!(
-        est.step(&Settings::default(), &r, 0, &mut Preload::default())
-            .status
-            .contains(Status::SENSOR_FAULT)
+        est.step(
+            &Settings::default(),
+            &r,
+            0,
+            &mut Preload::default(),
+            &mut ContactState::default()
+        )
+        .status
+        .contains(Status::SENSOR_FAULT)
     );
 }
 
@@ -163,7 +187,13 @@ fn a_missing_reading_is_a_sensor_fault() {
 fn volume_outside_the_characterised_range_is_flagged_but_estimated() {
     let est = estimator();
     let r = reading_for(&est, 100.0, &[50.0; 6]);
-    let e = est.step(&Settings::default(), &r, 0, &mut Preload::default());
+    let e = est.step(
+        &Settings::default(),
+        &r,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert_eq!(e.status, Status::VOLUME_OUT_OF_RANGE);
     assert!(e.alarm);
     assert!(e.tip_mm.is_finite());
@@ -188,6 +218,7 @@ fn ill_conditioned_stiffness_is_flagged_not_solved() {
         &reading_for(&est, 500.0, &[100.0; 6]),
         0,
         &mut Preload::default(),
+        &mut ContactState::default(),
     );
     // Every actuator holds, so the stiffness itself is at fault, not contact.
     assert_eq!(e.status, Status::ILL_CONDITIONED);
@@ -300,8 +331,20 @@ fn single_precision_agrees_with_double() {
         r32.pressures_kpa[i] = r64.pressures_kpa[i] as f32;
     }
     let (a, b) = (
-        est64.step(&Settings::default(), &r64, 0, &mut Preload::default()),
-        est32.step(&Settings::default(), &r32, 0, &mut Preload::default()),
+        est64.step(
+            &Settings::default(),
+            &r64,
+            0,
+            &mut Preload::default(),
+            &mut ContactState::default(),
+        ),
+        est32.step(
+            &Settings::default(),
+            &r32,
+            0,
+            &mut Preload::default(),
+            &mut ContactState::default(),
+        ),
     );
     assert_eq!(a.contact, b.contact);
     for i in 0..6 {
@@ -345,10 +388,22 @@ fn zeroing_takes_the_leading_zero_volume_mean() {
     for p in &mut drift.pressures_kpa[..6] {
         *p += 2.0;
     }
-    let unzeroed = est.step(&Settings::default(), &drift, 0, &mut Preload::default());
+    let unzeroed = est.step(
+        &Settings::default(),
+        &drift,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert_eq!(unzeroed.contact, 0b11_1111, "2 kPa read as force");
     est.set_ambient_kpa(&ambient);
-    let zeroed = est.step(&Settings::default(), &drift, 0, &mut Preload::default());
+    let zeroed = est.step(
+        &Settings::default(),
+        &drift,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert_eq!(zeroed.contact, 0);
     assert!(zeroed.forces_mn[..6].iter().all(|&f| f == 0.0));
 }
@@ -440,9 +495,9 @@ proptest! {
             r32.pressures_kpa[i] = p[i] as f32;
         }
         let settings = Settings { contact_threshold_mn: threshold, ..Settings::default() };
-        check_flags(&est.step(&settings, &r, 0, &mut Preload::default()), 6)?;
+        check_flags(&est.step(&settings, &r, 0, &mut Preload::default(), &mut ContactState::default()), 6)?;
         let s32 = Settings { contact_threshold_mn: threshold.map(|t| t as f32), ..Settings::default() };
-        check_flags(&est32.step(&s32, &r32, 0, &mut Preload::default()), 6)?;
+        check_flags(&est32.step(&s32, &r32, 0, &mut Preload::default(), &mut ContactState::default()), 6)?;
     }
 
     #[test]
@@ -465,6 +520,6 @@ proptest! {
         let mut r = Reading::default();
         r.volumes_ul.copy_from_slice(&v);
         r.pressures_kpa.copy_from_slice(&p);
-        check_flags(&est.step(&Settings::default(), &r, 0, &mut Preload::default()), n)?;
+        check_flags(&est.step(&Settings::default(), &r, 0, &mut Preload::default(), &mut ContactState::default()), n)?;
     }
 }

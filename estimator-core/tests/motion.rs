@@ -6,7 +6,7 @@ mod common;
 
 use common::{paper_calibration, reading_for};
 use estimator_core::{
-    Estimate, Estimator, History, Preload, Reading, Settings,
+    ContactState, Estimate, Estimator, History, Preload, Reading, Settings,
     history::LEAD_IN,
     motion::{MOVED_READINGS, Motion},
 };
@@ -45,8 +45,20 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
     let est = estimator();
     let r = reading_for(&est, 500.0, &[500.0, 400.0, 380.0, 420.0, 400.0, 390.0]);
     let settings = Settings::default();
-    let still = est.step(&settings, &r, 0, &mut Preload::default());
-    let moving = est.step(&settings, &r, 0b11_1111, &mut Preload::default());
+    let still = est.step(
+        &settings,
+        &r,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
+    let moving = est.step(
+        &settings,
+        &r,
+        0b11_1111,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert_eq!(still.deflection, moving.deflection);
     assert!(moving.tip_bound_mm > still.tip_bound_mm);
     assert!(moving.wrench_sd.fx_mn > still.wrench_sd.fx_mn);
@@ -58,15 +70,33 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
             .for_each(|l| l.hysteresis_kpa = 0.0);
     }
     let est = Estimator::new(cal).unwrap();
-    let still = est.step(&settings, &r, 0, &mut Preload::default());
+    let still = est.step(
+        &settings,
+        &r,
+        0,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert_eq!(
         still.tip_bound_mm,
-        est.step(&settings, &r, 0b11_1111, &mut Preload::default())
-            .tip_bound_mm
+        est.step(
+            &settings,
+            &r,
+            0b11_1111,
+            &mut Preload::default(),
+            &mut ContactState::default()
+        )
+        .tip_bound_mm
     );
     // Only the actuator that moved gains its hysteresis.
     let est = estimator();
-    let one = est.step(&settings, &r, 0b1, &mut Preload::default());
+    let one = est.step(
+        &settings,
+        &r,
+        0b1,
+        &mut Preload::default(),
+        &mut ContactState::default(),
+    );
     assert!(one.tip_bound_mm < moving.tip_bound_mm);
 }
 

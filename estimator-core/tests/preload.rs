@@ -80,8 +80,10 @@ fn with_the_preloads_learnt_a_lost_actuator_leaves_the_deflection_exact() {
     let f = forces(&est, &p, &truth, None);
     assert!(f[3] < 0.0, "actuator 4 would pull: it has let go");
     // Free (0 mN) or still pressed lightly under the threshold (12 mN):
-    // its force does not enter.
-    for f_lost in [0.0, 12.0] {
+    // its force does not enter. Free, it is out of contact; pressed
+    // lightly, within the band below the threshold, it is the contact the
+    // rows before saw, held (`estimator_core::contact`) with the filter on.
+    for (f_lost, held) in [(0.0, false), (12.0, true)] {
         let reading = reading_for(
             &est,
             VOLUME_UL,
@@ -89,7 +91,14 @@ fn with_the_preloads_learnt_a_lost_actuator_leaves_the_deflection_exact() {
         );
         let e = learnt(&est, &p).step(&est, &Settings::default(), &reading);
         assert_eq!(e.status, Status::empty(), "{f_lost} mN");
-        assert_eq!(e.contact & 0b1000, 0, "actuator 4 out of contact");
+        assert_eq!(e.contact & 0b1000 != 0, held, "{f_lost} mN: actuator 4");
+        let off = Settings {
+            filter: false,
+            ..Settings::default()
+        };
+        let rule = learnt(&est, &p).step(&est, &off, &reading);
+        assert_eq!(rule.contact & 0b1000, 0, "{f_lost} mN, filter off: out");
+        assert_eq!(rule.deflection, e.deflection, "the same end either way");
         let error = (deflection(&e) - truth).abs().max();
         assert!(
             error < 1e-9,

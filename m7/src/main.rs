@@ -182,6 +182,7 @@ fn check_steps(
         };
         let reading = vector.reading();
         let mut preload = vector.preload.clone();
+        let mut contact = vector.contact;
         let mut filter = vector.filter.clone();
         let estimate = step::step(
             estimator,
@@ -189,12 +190,17 @@ fn check_steps(
             &reading,
             vector.moving,
             &mut preload,
+            &mut contact,
             &mut filter,
             vector.elapsed_us,
         );
         check_estimate(&mut tally, &vector, &estimate);
         if preload != vector.preload_after {
             say!("mismatch preload {}", vector.label);
+            frame_failures += 1;
+        }
+        if contact != vector.contact_after {
+            say!("mismatch contact {}", vector.label);
             frame_failures += 1;
         }
         if !same_bits(&filter, &vector.filter_after) {
@@ -286,6 +292,7 @@ fn measure_step(
     // The calls take the state on from each other (ticked, maybe learnt
     // once more): a copy per call would count the copy.
     let mut preload = vector.preload.clone();
+    let mut contact = vector.contact;
     let mut filter = vector.filter.clone();
     let (moving, elapsed_us) = (vector.moving, vector.elapsed_us);
     let mut once = || {
@@ -295,6 +302,7 @@ fn measure_step(
             black_box(&reading),
             black_box(moving),
             black_box(&mut preload),
+            black_box(&mut contact),
             black_box(&mut filter),
             black_box(elapsed_us),
         ));

@@ -4,7 +4,7 @@
 //! with its deflection taken through an SVD pseudo-inverse of `K`, the kind
 //! of change to the hot path that the step's instruction budget must catch.
 
-use estimator_core::{Estimate, Estimator, Filter, Preload, Reading, Settings};
+use estimator_core::{ContactState, Estimate, Estimator, Filter, Preload, Reading, Settings};
 
 /// One estimate, as the device loop runs it.
 #[cfg(not(feature = "regression-pinv"))]
@@ -15,10 +15,11 @@ pub fn step(
     reading: &Reading<f32>,
     moving: u8,
     preload: &mut Preload<f32>,
+    contact: &mut ContactState,
     filter: &mut Filter<f32>,
     elapsed_us: u32,
 ) -> Estimate<f32> {
-    let mut e = estimator.step(settings, reading, moving, preload);
+    let mut e = estimator.step(settings, reading, moving, preload, contact);
     filter.apply(settings, elapsed_us, &mut e);
     e
 }
@@ -32,13 +33,14 @@ pub fn step(
     reading: &Reading<f32>,
     moving: u8,
     preload: &mut Preload<f32>,
+    contact: &mut ContactState,
     filter: &mut Filter<f32>,
     elapsed_us: u32,
 ) -> Estimate<f32> {
     use estimator_core::{MAX_ACTUATORS, tip_mm};
     use nalgebra::Vector4;
 
-    let mut e = estimator.step(settings, reading, moving, preload);
+    let mut e = estimator.step(settings, reading, moving, preload, contact);
     if !e.status.is_empty() {
         filter.apply(settings, elapsed_us, &mut e);
         return e;

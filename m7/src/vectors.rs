@@ -3,8 +3,8 @@
 //! file in `OUT_DIR` is a plain sequence of postcard values.
 
 use estimator_core::{
-    Calibration, CalibrationError, Deflection, Estimate, Filter, MAX_ACTUATORS, Preload, Reading,
-    Real, Wrench,
+    Calibration, CalibrationError, ContactState, Deflection, Estimate, Filter, MAX_ACTUATORS,
+    Preload, Reading, Real, Wrench,
 };
 use heapless::{String, Vec};
 use protocol::{DeviceMessage, MAX_DEVICE_FRAME_LEN};
@@ -79,6 +79,10 @@ pub struct StepVector {
     pub preload: Preload<f32>,
     /// The host's preloads after the step (it learns where all hold).
     pub preload_after: Preload<f32>,
+    /// The contact history before this reading (the step's state).
+    pub contact: ContactState,
+    /// The host's contact history after the step.
+    pub contact_after: ContactState,
     /// The filter's state before this reading, and the time since the last.
     pub filter: Filter<f32>,
     /// Microseconds since the reading before (the filter's step).
