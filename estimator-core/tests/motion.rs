@@ -1,6 +1,7 @@
 //! The volumes' motion: hysteresis in the bound while a volume moved
 //! lately, the same whether a recording is replayed whole or in chunks
-//! with [`LEAD_IN`] readings of lead-in (the preloads learnt too).
+//! with [`LEAD_IN`] readings of lead-in (the preloads learnt too), stepped
+//! one by one or taken whole by [`History::lead_in`].
 
 mod common;
 
@@ -79,6 +80,43 @@ fn replay(est: &Estimator<f64>, readings: &[Reading<f64>]) -> Vec<Estimate<f64>>
         .collect()
 }
 
+#[test]
+fn a_lead_in_taken_whole_leaves_the_preloads_as_stepping_each_reading_would() {
+    let est = estimator();
+    let settings = Settings::default();
+    // Volumes still throughout, every row a little apart (so each learnt
+    // sample differs); actuator 1 lets go for 1200 rows of every 1600, where
+    // the step uses what the window kept until it expires, and holds again.
+    let readings: Vec<_> = (0..4000)
+        .map(|j| {
+            let mut forces = [0.0; 6];
+            for (i, f) in forces.iter_mut().enumerate() {
+                *f = 450.0 + ((j * 7 + i * 3) % 11) as f64;
+            }
+            if j % 1600 >= 400 {
+                forces[0] = -50.0;
+            }
+            reading_for(&est, 500.0, &forces)
+        })
+        .collect();
+    let whole = replay(&est, &readings);
+    let unlearnt = est.step(&settings, &readings[450], 0, &mut Preload::default());
+    assert_ne!(format!("{:?}", whole[450]), format!("{unlearnt:?}"));
+    // The last row learnt from, 399, is kept to the end of row 1399.
+    for cut in (0..readings.len()).step_by(53).chain(1395..1405) {
+        let mut history = History::default();
+        history.lead_in(&est, &settings, &readings[cut.saturating_sub(LEAD_IN)..cut]);
+        for (row, (a, r)) in whole.iter().zip(&readings).enumerate().skip(cut).take(600) {
+            let b = history.step(&est, &settings, r);
+            assert_eq!(
+                format!("{a:?}"),
+                format!("{b:?}"),
+                "row {row}, cut at {cut}"
+            );
+        }
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
@@ -122,6 +160,13 @@ proptest! {
         let chunk = replay(&est, &readings[lead..]);
         for (row, (a, b)) in whole[cut..].iter().zip(&chunk[cut - lead..]).enumerate() {
             prop_assert_eq!(format!("{a:?}"), format!("{b:?}"), "row {} after the cut", row);
+        }
+        // The lead-in taken whole, the step run only where the window keeps it.
+        let mut history = History::default();
+        history.lead_in(&est, &Settings::default(), &readings[lead..cut]);
+        for (row, (a, r)) in whole[cut..].iter().zip(&readings[cut..]).enumerate() {
+            let b = history.step(&est, &Settings::default(), r);
+            prop_assert_eq!(format!("{a:?}"), format!("{b:?}"), "row {} after a lead-in", row);
         }
     }
 }

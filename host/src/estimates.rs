@@ -1,7 +1,7 @@
 //! The estimates file (docs/interfaces.md "Estimates"): columns and fast row formatting,
 //! shared by `estimate` and the live logger.
 
-use protocol::{Deflection, EstimateFrame, Wrench, status::status_names};
+use protocol::{Deflection, EstimateFrame, MAX_ACTUATORS, Wrench, status::status_names};
 
 /// Decimals written per quantity: finer than any sensor resolves.
 const FORCE_DECIMALS: u32 = 3;
@@ -104,6 +104,8 @@ pub fn push_fixed(out: &mut Vec<u8>, x: f64, decimals: u32) {
 }
 
 /// [`push_fixed`], after a comma if `comma` (stored with the cell).
+/// Inlined: a call per cell cost a sixth of its writing.
+#[inline(always)]
 fn push_cell(out: &mut Vec<u8>, comma: bool, x: f64, decimals: u32) {
     let d = decimals.min(MAX_DECIMALS) as usize;
     match rounded(x, decimals) {
@@ -119,12 +121,11 @@ fn push_cell(out: &mut Vec<u8>, comma: bool, x: f64, decimals: u32) {
             negative,
             magnitude,
         } => push_long(out, comma, negative, magnitude, d),
-        Fixed::Empty | Fixed::Plain(_) if comma => {
-            out.push(b',');
-            push_cell(out, false, x, decimals);
+        Fixed::Empty => out.extend(comma.then_some(b',')),
+        Fixed::Plain(x) => {
+            out.extend(comma.then_some(b','));
+            push_plain(out, x);
         }
-        Fixed::Empty => {}
-        Fixed::Plain(x) => push_plain(out, x),
     }
 }
 
@@ -271,25 +272,41 @@ pub fn cells(frame: &EstimateFrame, n: usize, mut cell: impl FnMut(Cell)) {
 /// as [`cells`] gives them. Returns where in `out` the alarm's digit is,
 /// so that a latch applied later (offline `estimate`) can set it.
 pub fn push_row(out: &mut Vec<u8>, frame: &EstimateFrame, n: usize) -> usize {
-    let mut alarm_at = 0;
-    cells(frame, n, |cell| match cell {
-        Cell::Fixed(x, decimals) => push_cell(out, true, x, decimals),
-        Cell::Contact(c) => {
-            out.push(b',');
-            out.extend(c.map(digit));
-        }
-        Cell::Alarm(a) => {
-            out.push(b',');
-            alarm_at = out.len();
-            out.push(digit(a));
-        }
-        Cell::Status(word) => {
-            out.push(b',');
-            push_status(out, word);
+    // Gathered, then written in one loop: the writing of a cell is then
+    // inlined once, not called from each of the row's places.
+    let mut row = [Cell::Alarm(false); MAX_CELLS];
+    let mut len = 0;
+    cells(frame, n, |cell| {
+        if let Some(slot) = row.get_mut(len) {
+            *slot = cell;
+            len += 1;
         }
     });
+    let mut alarm_at = 0;
+    for &cell in row.iter().take(len) {
+        match cell {
+            Cell::Fixed(x, decimals) => push_cell(out, true, x, decimals),
+            Cell::Contact(c) => {
+                out.push(b',');
+                out.extend(c.map(digit));
+            }
+            Cell::Alarm(a) => {
+                out.push(b',');
+                alarm_at = out.len();
+                out.push(digit(a));
+            }
+            Cell::Status(word) => {
+                out.push(b',');
+                push_status(out, word);
+            }
+        }
+    }
     alarm_at
 }
+
+/// Most cells after `t_s` a row has ([`cells`]): a contact and a force per
+/// actuator, and twenty more.
+const MAX_CELLS: usize = 2 * MAX_ACTUATORS + 20;
 
 fn digit(b: bool) -> u8 {
     if b { b'1' } else { b'0' }

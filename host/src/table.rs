@@ -146,13 +146,18 @@ pub fn parse_cell<T: fast_float2::FastFloat + Cast>(
     if trimmed.is_empty() {
         return Ok(None);
     }
-    if let Some(x) = short_decimal::<T>(trimmed) {
-        return Ok(Some(T::of(x)));
+    match short_decimal::<T>(trimmed) {
+        Some(x) => Ok(Some(T::of(x))),
+        None => general(trimmed).map(Some),
     }
-    match fast_float2::parse::<T, _>(trimmed) {
-        Ok(x) => Ok(Some(x)),
-        Err(_) => Err(Malformed),
-    }
+}
+
+/// The general parser, apart: inlined, its frame made every cell's call
+/// dearer, though a trial's cells never need it.
+#[cold]
+#[inline(never)]
+fn general<T: fast_float2::FastFloat>(text: &[u8]) -> std::result::Result<T, Malformed> {
+    fast_float2::parse::<T, _>(text).map_err(|_| Malformed)
 }
 
 /// Most digits [`short_decimal`] reads: their integer is below 2^53, exact

@@ -238,11 +238,13 @@ fn recorded_faults(text: &[u8], path: &Path, line: Option<u64>, field: usize) ->
 /// Bytes of a trial estimated as one piece at least: some 4,500 rows of a
 /// trial with its reference columns.
 const BLOCK_BYTES: usize = 1 << 20;
-/// A piece is at least this many times its lead-in (which it estimates
-/// again), so that the lead-in stays a small share of the work whatever
-/// [`history::LEAD_IN`] and the row's width. With a 2,200-row lead-in
-/// through the whole step, 8 kept a 27-column trial to 0.96 s (1 MiB
-/// pieces: 1.27 s); 16 cost more in fresh memory (110 MB) than it saved.
+/// A piece is at least this many times its lead-in (which it reads and
+/// tracks again), so that the lead-in stays a small share of the work
+/// whatever [`history::LEAD_IN`] and the row's width. With a 2,200-row
+/// lead-in through the whole step, 8 kept a 27-column trial to 0.96 s
+/// (1 MiB pieces: 1.27 s); 16 cost more in fresh memory (110 MB) than it
+/// saved. With the lead-in's steps mostly skipped ([`History::lead_in`]),
+/// 16 saves no time.
 const LEAD_SHARE: usize = 8;
 /// Bytes of the leading zero-volume rows kept while ambient is taken from
 /// them, to be estimated without reading them again; past this the file is
@@ -254,6 +256,30 @@ const MAX_HELD_BYTES: usize = 8 << 20;
 /// (each piece is about twice its text with its estimates).
 fn in_flight() -> usize {
     (2 * rayon::current_num_threads()).clamp(4, 16)
+}
+
+/// The text buffers of the pieces written, for the next pieces' estimates:
+/// taken afresh for each piece, their memory was handed back to the system
+/// and faulted in again. No more are kept than there are pieces in flight.
+#[derive(Default)]
+struct Spare(std::sync::Mutex<Vec<Vec<u8>>>);
+
+impl Spare {
+    /// An empty buffer.
+    fn take(&self) -> Vec<u8> {
+        let buffer = self.0.lock().ok().and_then(|mut kept| kept.pop());
+        buffer.unwrap_or_default()
+    }
+
+    /// Keeps `buffer` for another piece.
+    fn keep(&self, mut buffer: Vec<u8>) {
+        buffer.clear();
+        if let Ok(mut kept) = self.0.lock()
+            && kept.len() < in_flight()
+        {
+            kept.push(buffer);
+        }
+    }
 }
 
 /// Runs `estimate` with the device's `settings`, and prints its summary line.
@@ -446,10 +472,11 @@ impl<'a> Trial<'a> {
         let from_boot = self.header.find("seq").is_some();
         let (header, cols, path) = (&self.header, &self.cols, self.path);
         let input = &mut self.input;
+        let spare = &Spare::default();
         let totals = std::thread::scope(|scope| {
             let format_tx = task_tx.clone();
             let writer = scope.spawn(|| {
-                let mut out = Output::new(tmp.as_file(), output, *settings, from_boot);
+                let mut out = Output::new(tmp.as_file(), output, *settings, from_boot, spare);
                 out.write(header_line.as_bytes())?;
                 out.write_in_order(done_rx, format_tx, credit_tx, &progress)
             });
@@ -497,9 +524,9 @@ impl<'a> Trial<'a> {
                     let done = match task {
                         Task::Step(work) => Done::Stepped(
                             work.index,
-                            estimate_chunk(header, cols, path, &work, estimator, settings),
+                            estimate_chunk(header, cols, path, &work, estimator, settings, spare),
                         ),
-                        Task::Format(filtered) => filtered.format(cols.n),
+                        Task::Format(filtered) => filtered.format(cols.n, spare),
                     };
                     // A writer that stopped at an error needs no more chunks.
                     let _ = tx.send(done);
@@ -533,18 +560,24 @@ fn estimate_chunk(
     work: &Work,
     estimator: &Estimator<f32>,
     settings: &Settings<f32>,
+    spare: &Spare,
 ) -> Result<Chunk> {
-    let mut out = Vec::with_capacity(work.block.text.len() * 3);
+    // With the filter on, only the rows' times, a few bytes each.
+    let mut out = if settings.filter {
+        Vec::new()
+    } else {
+        spare.take()
+    };
     let mut verdicts = Vec::new();
     let mut stepped = Vec::new();
     let mut ends = Vec::with_capacity(cols.width);
+    // Estimated already, with the piece before: taken as the device took it.
+    let lead: Vec<_> = input::lines(&work.lead, 0)
+        .filter_map(|(line, bytes)| parse_row(bytes, &mut ends, cols, header, path, line).ok())
+        .map(|row| row.reading)
+        .collect();
     let mut history = History::default();
-    for (line, bytes) in input::lines(&work.lead, 0) {
-        if let Ok(row) = parse_row(bytes, &mut ends, cols, header, path, line) {
-            // Estimated already, with the piece before: taken as the device took it.
-            history.step(estimator, settings, &row.reading);
-        }
-    }
+    history.lead_in(estimator, settings, &lead);
     for (line, bytes) in work.block.lines() {
         let row = parse_row(bytes, &mut ends, cols, header, path, line)?;
         let time = field(bytes, &ends, cols.t).trim_ascii();
@@ -645,10 +678,11 @@ struct Filtered {
 
 impl Filtered {
     /// The piece's estimates file rows.
-    fn format(self, n: usize) -> Done {
+    fn format(self, n: usize, spare: &Spare) -> Done {
         // Room for a row of six actuators (some 210 bytes), so the text
         // is not moved as it grows.
-        let mut out = Vec::with_capacity(self.rows.len() * 256);
+        let mut out = spare.take();
+        out.reserve(self.rows.len() * 256);
         for (s, &alarm) in self.rows.iter().zip(&self.alarms) {
             let mut frame = frame(&s.row, &s.estimate, n);
             frame.alarm = alarm;
@@ -718,6 +752,8 @@ struct Output<'a> {
     out: std::io::BufWriter<&'a std::fs::File>,
     path: &'a Path,
     latch: Latch,
+    /// Where the text of the pieces written goes.
+    spare: &'a Spare,
 }
 
 impl<'a> Output<'a> {
@@ -727,11 +763,13 @@ impl<'a> Output<'a> {
         path: &'a Path,
         settings: Settings<f32>,
         from_boot: bool,
+        spare: &'a Spare,
     ) -> Self {
         Self {
             out: std::io::BufWriter::with_capacity(1 << 20, file),
             path,
             latch: Latch::new(settings, from_boot),
+            spare,
         }
     }
 
@@ -775,6 +813,7 @@ impl<'a> Output<'a> {
             }
             while let Some((text, consumed)) = formatted.remove(&to_write) {
                 self.write(&text)?;
+                self.spare.keep(text);
                 progress.set(consumed);
                 to_write += 1;
                 // The reader may have ended: nobody to give it to.

@@ -230,12 +230,12 @@ impl Piece<'_> {
         columns: &mut [&mut [f64]],
         status: &mut [u32],
     ) -> Result<Stepped> {
+        let lead: Vec<_> = (start.saturating_sub(history::LEAD_IN)..start)
+            .filter_map(|r| read_row(self.table, self.cols, r).ok())
+            .map(|row| row.reading)
+            .collect();
         let mut history = History::default();
-        for r in start.saturating_sub(history::LEAD_IN)..start {
-            if let Ok(row) = read_row(self.table, self.cols, r) {
-                history.step(self.estimator, self.settings, &row.reading);
-            }
-        }
+        history.lead_in(self.estimator, self.settings, &lead);
         if self.settings.filter {
             let rows = (start..start + status.len()).map(|r| {
                 let row = read_row(self.table, self.cols, r)?;
