@@ -18,6 +18,7 @@
 //! - [`zeroing`]: ambient pressure from a recording's zero-volume start.
 //! - [`history`]: what the step keeps across readings, one type for all.
 //! - [`filter`]: the rows' history: the estimates filtered in order.
+//! - [`hysteresis`]: a membrane's branch off its mid-curve `P_int`.
 //! - [`motion`]: which volumes moved lately (hysteresis in the bounds).
 //! - [`preload`]: each actuator's preload, learnt while all hold.
 //! - [`plausibility`]: readings well-formed but impossible (a frozen
@@ -36,6 +37,7 @@ pub mod filter;
 pub mod fit;
 pub mod geometry;
 pub mod history;
+pub mod hysteresis;
 mod ldlt;
 pub mod motion;
 pub mod plausibility;

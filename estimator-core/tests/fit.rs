@@ -40,6 +40,7 @@ fn sweeps(n: usize, sigma: f64, noise: &mut Noise) -> Vec<InflationSample> {
     for _ in 0..n {
         for _ in 0..100 {
             out.push(InflationSample {
+                t_s: f64::NAN,
                 volume_ul: 0.0,
                 pressure_kpa: AMBIENT + sigma * noise.normal(),
             });
@@ -47,6 +48,7 @@ fn sweeps(n: usize, sigma: f64, noise: &mut Noise) -> Vec<InflationSample> {
         for i in (0..=400).chain((0..400).rev()) {
             let v = VMAX * f64::from(i) / 400.0;
             out.push(InflationSample {
+                t_s: f64::NAN,
                 volume_ul: v,
                 pressure_kpa: AMBIENT + gauge(v) + sigma * noise.normal(),
             });
@@ -160,6 +162,7 @@ fn a_cubic_truth_keeps_the_papers_cubic() {
         for i in (0..=400).chain((0..400).rev()) {
             let v = VMAX * f64::from(i) / 400.0;
             inflation.push(InflationSample {
+                t_s: f64::NAN,
                 volume_ul: v,
                 pressure_kpa: AMBIENT + cubic(v) + 0.1 * noise.normal(),
             });
@@ -257,6 +260,7 @@ fn hysteretic_sweeps(h: f64, sigma: f64, noise: &mut Noise) -> Vec<InflationSamp
         let down = (0..400).rev().map(|i| (VMAX * f64::from(i) / 400.0, -h));
         for (v, offset) in up.chain(down) {
             out.push(InflationSample {
+                t_s: f64::NAN,
                 volume_ul: v,
                 pressure_kpa: AMBIENT + gauge(v) + offset + sigma * noise.normal(),
             });

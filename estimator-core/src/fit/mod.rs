@@ -31,10 +31,12 @@
 //! Fitting streams over the samples; it allocates nothing.
 
 mod errors;
+mod hysteresis;
 mod line;
 mod spline;
 
 pub use errors::{BLOCK_S, CONFORMAL_COVERAGE, Conformal, MIN_BLOCKS};
+pub use hysteresis::{Choice, Kind, PLAY_WIDTHS, RATE_SHARES};
 pub use line::{Line, LineFit};
 pub use spline::{Spline, SplineFit};
 
@@ -64,6 +66,9 @@ const HISTOGRAM_BINS: usize = 4096;
 /// One free-inflation sample of one actuator (§3.1), in time order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InflationSample {
+    /// Time (s), NaN where the recording has none: the rate-dependent
+    /// hysteresis needs it.
+    pub t_s: f64,
     /// Fluid volume (µL).
     pub volume_ul: f64,
     /// Absolute pressure (kPa).
@@ -169,6 +174,8 @@ pub struct FitReport {
     pub residual_q99_kpa: f64,
     /// The conformal factor and the coverage it expects.
     pub conformal: Conformal,
+    /// The hysteresis model chosen by the held-out sweeps.
+    pub hysteresis: Choice,
 }
 
 /// What one loading level shows, before the conformal factor.
@@ -225,6 +232,15 @@ pub fn fit_actuator(
         return Err(FitError::NoInflation);
     }
     let (spline, sweeps, cross_validation) = fit_internal_pressure(inflation, max_volume_ul)?;
+    let (fold_of, _) = folds(inflation, max_volume_ul);
+    let hysteresis = hysteresis::choose(
+        inflation,
+        fold_of,
+        sweeps,
+        spline.segments(),
+        max_volume_ul,
+        &spline,
+    );
 
     // The fitted pressure at zero volume: unbiased by the samples just above
     // zero that a "near zero" mean would take in.
@@ -279,6 +295,7 @@ pub fn fit_actuator(
         levels,
         residual_q99_kpa,
         conformal,
+        hysteresis,
     };
     Ok((actuator, report))
 }
@@ -340,7 +357,10 @@ fn fit_internal_pressure(
 
 /// Assigns each sample to fold 0 or 1: alternate sweeps when there are two
 /// or more, else alternate eighths of the recording.
-fn folds(inflation: &[InflationSample], max_volume_ul: f64) -> (impl Fn(usize) -> usize, usize) {
+pub(crate) fn folds(
+    inflation: &[InflationSample],
+    max_volume_ul: f64,
+) -> (impl Fn(usize) -> usize, usize) {
     // Sweep k starts where the volume is back at zero after passing half
     // of the maximum; the first sample starts sweep 0.
     let mut starts: Vec<usize, 64> = Vec::new();

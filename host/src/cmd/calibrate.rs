@@ -217,7 +217,42 @@ pub fn fit(
             format!("the fitted calibration is invalid: {e}"),
         )
     })?;
+    eprintln!(
+        "calibrate: hysteresis by held-out sweep (RMS none/play/rate kPa) [{}]",
+        reports
+            .iter()
+            .map(hysteresis_summary)
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok((calibration, reports))
+}
+
+/// One actuator's hysteresis model and the held-out RMS that chose it.
+fn hysteresis_summary(report: &FitReport) -> String {
+    let h = &report.hysteresis;
+    let rms: Vec<String> = h
+        .held_out_rms_kpa
+        .iter()
+        .map(|r| {
+            if r.is_finite() {
+                format!("{r:.3}")
+            } else {
+                "-".into()
+            }
+        })
+        .collect();
+    let model = match h.model {
+        Some(m) if m.rate_ul_s > 0.0 => {
+            format!("rate {:.2} kPa at {:.0} µL/s", m.amplitude_kpa, m.rate_ul_s)
+        }
+        Some(m) => format!(
+            "play {:.2} kPa over {:.0} µL, relax {:.2}/s",
+            m.amplitude_kpa, m.width_ul, m.relax_per_s
+        ),
+        None => "none".into(),
+    };
+    format!("{model} ({})", rms.join("/"))
 }
 
 /// The coverage the actuators' held-out forces expect, all actuators

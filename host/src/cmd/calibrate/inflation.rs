@@ -30,15 +30,18 @@ const REST_PER_SWEPT: f64 = 0.25;
 /// Each actuator's free-inflation samples in time order, from either layout.
 pub fn samples(table: &Table) -> Result<BTreeMap<usize, Vec<InflationSample>>> {
     if table.header.find("actuator").is_some() {
-        return super::by_actuator(table, &["volume_ul", "pressure_kpa"], |v| InflationSample {
+        let columns = ["volume_ul", "pressure_kpa", "t_s"];
+        return super::by_actuator(table, &columns, |v| InflationSample {
+            t_s: v[2],
             volume_ul: v[0],
             pressure_kpa: v[1],
         });
     }
     let columns = recording_columns(table)?;
+    let time = table.header.find("t_s");
     let mut groups = BTreeMap::new();
     for (i, &(v, p)) in columns.iter().enumerate() {
-        groups.insert(i + 1, thin_rest(column_samples(table, v, p)?));
+        groups.insert(i + 1, thin_rest(column_samples(table, time, v, p)?));
     }
     Ok(groups)
 }
@@ -69,8 +72,14 @@ fn recording_columns(table: &Table) -> Result<Vec<(usize, usize)>> {
         .collect()
 }
 
-/// One actuator's samples: every row where both its cells hold a reading.
-fn column_samples(table: &Table, v: usize, p: usize) -> Result<Vec<InflationSample>> {
+/// One actuator's samples: every row where both its cells hold a reading
+/// (its time from `t_s` where there is one).
+fn column_samples(
+    table: &Table,
+    t: Option<usize>,
+    v: usize,
+    p: usize,
+) -> Result<Vec<InflationSample>> {
     let mut samples = Vec::with_capacity(table.len());
     for row in 0..table.len() {
         let (Some(volume_ul), Some(pressure_kpa)) =
@@ -78,7 +87,12 @@ fn column_samples(table: &Table, v: usize, p: usize) -> Result<Vec<InflationSamp
         else {
             continue;
         };
+        let t_s = match t {
+            Some(t) => finite(table, row, t)?.unwrap_or(f64::NAN),
+            None => f64::NAN,
+        };
         samples.push(InflationSample {
+            t_s,
             volume_ul,
             pressure_kpa,
         });
@@ -230,6 +244,7 @@ mod tests {
 
     fn sample(volume_ul: f64) -> InflationSample {
         InflationSample {
+            t_s: 0.0,
             volume_ul,
             pressure_kpa: 100.0 + volume_ul,
         }

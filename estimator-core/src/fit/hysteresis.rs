@@ -1,0 +1,336 @@
+//! Choosing an actuator's hysteresis model ([`crate::hysteresis`]) by
+//! held-out sweeps: each candidate is fitted on one sweep (its own
+//! `P_int` curve, with the segments chosen for the whole, and the branch's
+//! amplitude by least squares on that curve's residuals) and scored on
+//! the other, the branch run over the whole recording in time order. The
+//! candidates, simplest first: none; a play over the volume's travel
+//! ([`PLAY_WIDTHS`]); a rate-dependent branch ([`RATE_SHARES`]). The
+//! simplest whose held-out mean square is within one standard error of
+//! the best is chosen. A play's relaxation at rest is not in the sweeps
+//! (they do not rest on a branch): the loading levels set it
+//! ([`super::relaxation`]).
+
+use super::{InflationSample, SplineFit};
+use crate::hysteresis::Hysteresis;
+
+/// A play's widths tried, as shares of the largest volume.
+pub const PLAY_WIDTHS: [f64; 13] = [
+    0.005, 0.0071, 0.01, 0.014, 0.02, 0.028, 0.04, 0.057, 0.08, 0.11, 0.16, 0.23, 0.32,
+];
+/// A rate-dependent branch's rates tried, as shares of the sweeps' median
+/// speed.
+pub const RATE_SHARES: [f64; 6] = [0.05, 0.1, 0.2, 0.4, 0.8, 1.6];
+
+/// A model family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// The mid-curve alone.
+    None,
+    /// A play over the volume's travel.
+    Play,
+    /// A rate-dependent branch.
+    Rate,
+}
+
+impl Kind {
+    /// Its name in `calibrate`'s summary.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::None => "none",
+            Kind::Play => "play",
+            Kind::Rate => "rate",
+        }
+    }
+}
+
+/// What the held-out sweeps showed, and the model chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    /// Held-out RMS (kPa) of none, the best play and the best rate branch;
+    /// NaN where not tried (one sweep: nothing is held out; no times: no
+    /// rate).
+    pub held_out_rms_kpa: [f64; 3],
+    /// The family chosen.
+    pub kind: Kind,
+    /// The model fitted on every sweep (its relaxation still 0), `None`
+    /// for [`Kind::None`].
+    pub model: Option<Hysteresis<f64>>,
+}
+
+/// A candidate's unit-amplitude model.
+fn unit(kind: Kind, parameter: f64) -> Hysteresis<f64> {
+    let (width_ul, rate_ul_s) = match kind {
+        Kind::Rate => (0.0, parameter),
+        _ => (parameter, 0.0),
+    };
+    Hysteresis {
+        amplitude_kpa: 1.0,
+        width_ul,
+        relax_per_s: 0.0,
+        rate_ul_s,
+    }
+}
+
+/// The branch at sample `i` from `s` at the sample before (the first
+/// sample keeps `s`).
+fn branch_at(model: &Hysteresis<f64>, inflation: &[InflationSample], i: usize, s: f64) -> f64 {
+    match (
+        i.checked_sub(1).and_then(|j| inflation.get(j)),
+        inflation.get(i),
+    ) {
+        (Some(a), Some(b)) => model.next(s, b.volume_ul - a.volume_ul, b.t_s - a.t_s),
+        _ => s,
+    }
+}
+
+/// The median of the sweeps' speed where they move (µL/s), NaN without
+/// increasing times.
+fn median_speed(inflation: &[InflationSample]) -> f64 {
+    let speed = |w: &[InflationSample]| {
+        let dt = w[1].t_s - w[0].t_s;
+        (w[1].volume_ul - w[0].volume_ul).abs() / dt
+    };
+    if inflation.windows(2).any(|w| !(w[1].t_s - w[0].t_s > 0.0)) {
+        return f64::NAN;
+    }
+    let moving = inflation.windows(2).map(speed).filter(|&v| v > 0.0);
+    super::quantile_abs(moving, 0.5)
+}
+
+/// Chooses the model of one actuator: `fold_of` assigns each sample to
+/// one of two sweeps' folds (`sweeps` found), `segments` is `P_int`'s.
+pub(super) fn choose(
+    inflation: &[InflationSample],
+    fold_of: impl Fn(usize) -> usize,
+    sweeps: usize,
+    segments: usize,
+    max_volume_ul: f64,
+    full: &super::Spline,
+) -> Choice {
+    let nothing = Choice {
+        held_out_rms_kpa: [f64::NAN; 3],
+        kind: Kind::None,
+        model: None,
+    };
+    if sweeps < 2 {
+        return nothing;
+    }
+    let fitted = [0, 1].map(|k| {
+        let mut fit = SplineFit::new(segments, 0.0, max_volume_ul)?;
+        for (i, s) in inflation.iter().enumerate() {
+            if fold_of(i) == k {
+                fit.add(s.volume_ul, s.pressure_kpa);
+            }
+        }
+        fit.solve()
+    });
+    let [Some(s0), Some(s1)] = fitted else {
+        return nothing;
+    };
+    // Residuals against each fold's curve are recomputed per candidate:
+    // fitting allocates nothing.
+    score_all(inflation, &fold_of, [&s0, &s1], max_volume_ul, full).unwrap_or(nothing)
+}
+
+/// Every candidate scored; the choice and its model fitted on all sweeps.
+fn score_all(
+    inflation: &[InflationSample],
+    fold_of: &impl Fn(usize) -> usize,
+    splines: [&super::Spline; 2],
+    max_volume_ul: f64,
+    full: &super::Spline,
+) -> Option<Choice> {
+    let mut best: [(f64, f64, f64); 3] = [(f64::INFINITY, f64::NAN, f64::NAN); 3];
+    let speed = median_speed(inflation);
+    let candidates = PLAY_WIDTHS
+        .iter()
+        .map(|w| (Kind::Play, w * max_volume_ul))
+        .chain(RATE_SHARES.iter().map(|r| (Kind::Rate, r * speed)))
+        .filter(|(_, p)| p.is_finite() && *p > 0.0);
+    let scored = |model: Option<&Hysteresis<f64>>| {
+        let residuals = splines.map(|spline| residual(inflation, spline));
+        score(model, inflation, fold_of, residuals)
+    };
+    let (none_mse, none_se) = scored(None);
+    best[0] = (none_mse, none_se, 0.0);
+    for (kind, parameter) in candidates {
+        let (mse, se) = scored(Some(&unit(kind, parameter)));
+        let slot = if kind == Kind::Play { 1 } else { 2 };
+        if mse < best[slot].0 {
+            best[slot] = (mse, se, parameter);
+        }
+    }
+    let top = best
+        .iter()
+        .filter(|b| b.0.is_finite())
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .copied()?;
+    let kinds = [Kind::None, Kind::Play, Kind::Rate];
+    let (kind, parameter) = kinds
+        .iter()
+        .zip(&best)
+        .find(|(_, b)| b.0 <= top.0 + top.1)
+        .map(|(k, b)| (*k, b.2))?;
+    let rms = best.map(|b| {
+        if b.0.is_finite() {
+            libm::sqrt(b.0)
+        } else {
+            f64::NAN
+        }
+    });
+    let model = match kind {
+        Kind::None => None,
+        _ => {
+            let mut m = unit(kind, parameter);
+            m.amplitude_kpa = amplitude(&m, inflation, full);
+            Some(m)
+        }
+    };
+    Some(Choice {
+        held_out_rms_kpa: rms,
+        kind,
+        model,
+    })
+}
+
+/// Sample `i`'s residual against `spline` (kPa).
+fn residual<'a>(
+    inflation: &'a [InflationSample],
+    spline: &'a super::Spline,
+) -> impl Fn(usize) -> f64 + 'a {
+    move |i| {
+        inflation
+            .get(i)
+            .map_or(0.0, |s| s.pressure_kpa - spline.eval(s.volume_ul).0)
+    }
+}
+
+/// Mean and standard error of the held-out squared errors of `model`,
+/// `residual[k](i)` being sample `i`'s against the curve fitted on fold
+/// `k`; the amplitude is fitted per fold (at least 0: the inflating
+/// branch is the upper one).
+fn score(
+    model: Option<&Hysteresis<f64>>,
+    inflation: &[InflationSample],
+    fold_of: &impl Fn(usize) -> usize,
+    residual: [impl Fn(usize) -> f64; 2],
+) -> (f64, f64) {
+    let mut normal = [(0.0, 0.0); 2];
+    let mut s = 0.0;
+    for i in 0..inflation.len() {
+        if let Some(m) = model {
+            s = branch_at(m, inflation, i, s);
+        }
+        let k = fold_of(i).min(1);
+        if let (Some(f), Some(slot)) = (residual.get(k), normal.get_mut(k)) {
+            let r = f(i);
+            *slot = (slot.0 + r * s, slot.1 + s * s);
+        }
+    }
+    let amplitude = normal.map(|(rs, ss)| if ss > 0.0 { (rs / ss).max(0.0) } else { 0.0 });
+    let (mut n, mut sum, mut sum_sq) = (0.0, 0.0, 0.0);
+    let mut s = 0.0;
+    for i in 0..inflation.len() {
+        if let Some(m) = model {
+            s = branch_at(m, inflation, i, s);
+        }
+        let trained = 1 - fold_of(i).min(1);
+        let (Some(f), Some(a)) = (residual.get(trained), amplitude.get(trained)) else {
+            continue;
+        };
+        let e = f(i) - a * s;
+        n += 1.0;
+        sum += e * e;
+        sum_sq += e * e * e * e;
+    }
+    if n < 2.0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mse = sum / n;
+    (mse, libm::sqrt((sum_sq / n - mse * mse).max(0.0) / n))
+}
+
+/// The least-squares amplitude of a unit model against the residuals of
+/// `spline` over every sweep, at least 0.
+fn amplitude(
+    model: &Hysteresis<f64>,
+    inflation: &[InflationSample],
+    spline: &super::Spline,
+) -> f64 {
+    let (mut rs, mut ss, mut s) = (0.0, 0.0, 0.0);
+    for (i, x) in inflation.iter().enumerate() {
+        s = branch_at(model, inflation, i, s);
+        let r = x.pressure_kpa - spline.eval(x.volume_ul).0;
+        rs += r * s;
+        ss += s * s;
+    }
+    if ss > 0.0 { (rs / ss).max(0.0) } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::{Spline, folds};
+
+    /// Two sweeps 0 → 500 µL → 0 at 100 µL/s, sampled at 100 Hz, of a
+    /// cubic `P_int` plus `offset(branch)` and a small deterministic
+    /// jitter standing for noise.
+    fn sweeps(truth: Option<Hysteresis<f64>>) -> heapless::Vec<InflationSample, 2000> {
+        let mut out = heapless::Vec::new();
+        let mut s = 0.0;
+        let mut last = 0.0;
+        for k in 0..2000 {
+            let phase = k % 1000;
+            let v = if phase <= 500 {
+                phase as f64
+            } else {
+                (1000 - phase) as f64
+            };
+            if let Some(h) = truth {
+                s = h.next(s, v - last, 0.01);
+            }
+            last = v;
+            let jitter = 0.05 * libm::sin(k as f64 * 1.7);
+            let p = 100.0 + 1e-2 * v + 1e-8 * v * v * v;
+            let offset = truth.map_or(0.0, |h| h.offset_kpa(s));
+            let _ = out.push(InflationSample {
+                t_s: k as f64 * 0.01,
+                volume_ul: v,
+                pressure_kpa: p + offset + jitter,
+            });
+        }
+        out
+    }
+
+    fn chosen(inflation: &[InflationSample]) -> Choice {
+        let mut fit = SplineFit::new(2, 0.0, 500.0).expect("a fit");
+        for s in inflation {
+            fit.add(s.volume_ul, s.pressure_kpa);
+        }
+        let spline: Spline = fit.solve().expect("solved");
+        let (fold_of, sweeps) = folds(inflation, 500.0);
+        assert_eq!(sweeps, 2);
+        choose(inflation, fold_of, sweeps, 2, 500.0, &spline)
+    }
+
+    #[test]
+    fn a_play_is_found_and_no_hysteresis_is_none() {
+        let truth = Hysteresis {
+            amplitude_kpa: 0.4,
+            width_ul: 40.0,
+            relax_per_s: 0.0,
+            rate_ul_s: 0.0,
+        };
+        let c = chosen(&sweeps(Some(truth)));
+        assert_eq!(c.kind, Kind::Play, "{c:?}");
+        let m = c.model.expect("a model");
+        assert!((m.amplitude_kpa - 0.4).abs() < 0.03, "{m:?}");
+        // Narrower than the truth: the mid-curve, fitted to both branches,
+        // bends towards the branch near each turn.
+        assert!((20.0..=50.0).contains(&m.width_ul), "{m:?}");
+        assert!(c.held_out_rms_kpa[1] < 0.5 * c.held_out_rms_kpa[0], "{c:?}");
+        let none = chosen(&sweeps(None));
+        assert_eq!(none.kind, Kind::None, "{none:?}");
+        assert!(none.model.is_none());
+    }
+}
