@@ -14,6 +14,7 @@ use crate::{
     curve::{Curve, CurveError},
     error_model::{self, ErrorLevel, ErrorModelError, MAX_ERROR_LEVELS},
     geometry::{Geometry, GeometryError},
+    hysteresis::Hysteresis,
 };
 
 /// The version of the calibration model this code reads and writes.
@@ -49,6 +50,11 @@ pub struct Actuator<T: Real> {
     /// calibration written before error models (its bounds are unknown).
     #[serde(default)]
     pub error_model: Vec<ErrorLevel<T>, MAX_ERROR_LEVELS>,
+    /// How `P_int` departs from its mid-curve by the branch the membrane
+    /// is on; `None` where the sweeps showed none beyond their noise, or
+    /// in a calibration written before hysteresis models.
+    #[serde(default)]
+    pub hysteresis: Option<Hysteresis<T>>,
 }
 
 /// A whole robot's calibration.
@@ -84,6 +90,8 @@ pub enum Field {
     Stiffness,
     /// `error_model`.
     ErrorModel,
+    /// `hysteresis`.
+    Hysteresis,
 }
 
 impl Field {
@@ -98,6 +106,7 @@ impl Field {
             Field::Transmission => "transmission_mn_per_kpa",
             Field::Stiffness => "stiffness_n_per_mm",
             Field::ErrorModel => "error_model",
+            Field::Hysteresis => "hysteresis",
         }
     }
 }
@@ -243,6 +252,9 @@ impl<T: Real> Actuator<T> {
         }
         error_model::validate(&self.error_model)
             .map_err(|error| CalibrationError::ErrorModel { actuator, error })?;
+        if let Some(h) = &self.hysteresis {
+            h.validate().map_err(|_| value(Field::Hysteresis))?;
+        }
         for (field, curve) in &curves[1..] {
             let (min, _) = curve.range_over(lo, hi);
             if !(min > T::zero()) {
@@ -328,6 +340,7 @@ impl<T: Real> Calibration<T> {
                     transmission_mn_per_kpa: a.transmission_mn_per_kpa.cast(),
                     stiffness_n_per_mm: a.stiffness_n_per_mm.cast(),
                     error_model: a.error_model.iter().map(ErrorLevel::cast).collect(),
+                    hysteresis: a.hysteresis.as_ref().map(Hysteresis::cast),
                 })
                 .collect(),
         }

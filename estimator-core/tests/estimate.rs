@@ -281,6 +281,26 @@ fn calibration_is_validated() {
             error: ErrorModelError::Unordered
         })
     );
+    const PLAY: estimator_core::hysteresis::Hysteresis<f64> =
+        estimator_core::hysteresis::Hysteresis {
+            amplitude_kpa: 0.3,
+            width_ul: 40.0,
+            relax_per_s: 0.5,
+            rate_ul_s: 0.0,
+        };
+    assert_eq!(bad(|c| c.actuators[2].hysteresis = Some(PLAY)), None);
+    assert_eq!(
+        bad(|c| {
+            c.actuators[2].hysteresis = Some(estimator_core::hysteresis::Hysteresis {
+                rate_ul_s: 60.0,
+                ..PLAY
+            })
+        }),
+        Some(CalibrationError::Value {
+            actuator: 3,
+            field: Field::Hysteresis
+        })
+    );
     // All actuators in one plane cannot resist torques.
     assert_eq!(
         bad(|c| c.actuators.iter_mut().for_each(|a| a.z_mm = 0.0)),

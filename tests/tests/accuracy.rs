@@ -68,6 +68,7 @@ fn oracle(project: &Calibration<f64>) -> Calibration<f64> {
                     transmission_mn_per_kpa: through(&v, &numbers(&a["transmission_mn_per_kpa"])),
                     stiffness_n_per_mm: through(&v, &numbers(&a["stiffness_n_per_mm"])),
                     error_model: ours.error_model.clone(),
+                    hysteresis: ours.hysteresis,
                 }
             })
             .collect(),
@@ -167,6 +168,7 @@ fn plain() -> Calibration<f64> {
             stiffness_n_per_mm: quadratic(polyfit2(&v, &k), 0.0, vmax),
             // The paper has no error model.
             error_model: heapless::Vec::new(),
+            hysteresis: None,
         });
     }
     Calibration {

@@ -287,6 +287,7 @@ pub fn fit_actuator(
             max_volume_ul,
             conformal.factor,
         ),
+        hysteresis: hysteresis.model,
     };
     let report = FitReport {
         sweeps,

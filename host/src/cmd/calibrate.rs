@@ -135,6 +135,14 @@ pub fn run(
         100.0 * expected_coverage(&reports),
         100.0 * CONFORMAL_COVERAGE,
     );
+    eprintln!(
+        "calibrate: hysteresis by held-out sweep (RMS none/play/rate kPa) [{}]",
+        reports
+            .iter()
+            .map(hysteresis_summary)
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok((calibration, reports))
 }
 
@@ -217,14 +225,6 @@ pub fn fit(
             format!("the fitted calibration is invalid: {e}"),
         )
     })?;
-    eprintln!(
-        "calibrate: hysteresis by held-out sweep (RMS none/play/rate kPa) [{}]",
-        reports
-            .iter()
-            .map(hysteresis_summary)
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
     Ok((calibration, reports))
 }
 
