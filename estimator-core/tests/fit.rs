@@ -1,8 +1,9 @@
 //! Fitting a calibration from characterisation data.
 
 use estimator_core::{
-    ErrorLevel,
-    fit::{FitError, InflationSample, LoadingSample, SplineFit, fit_actuator},
+    Actuator, ErrorLevel,
+    fit::{FitError, InflationSample, Kind, LoadingSample, SplineFit, fit_actuator},
+    hysteresis::Hysteresis,
 };
 
 /// A deterministic standard-normal-ish noise source (sum of uniforms).
@@ -452,4 +453,67 @@ fn a_lingering_inflating_branch_is_the_shared_offset_and_a_loop_under_load_is_no
         assert!(l.shared_offset_kpa < 0.03, "{l:?}");
         assert!((l.p_int_residual_kpa / factor - 0.2).abs() < 0.05, "{l:?}");
     }
+}
+
+/// Two sweeps at 76 µL/s sampled at 50 Hz whose `P_int` is on the branch
+/// of `play`.
+fn play_sweeps(play: &Hysteresis<f64>, noise: &mut Noise) -> Vec<InflationSample> {
+    let (mut out, mut s, mut last) = (Vec::new(), 0.0, 0.0);
+    for _ in 0..2 {
+        for i in (0..=500).chain((0..500).rev()) {
+            let v = VMAX * f64::from(i) / 500.0;
+            s = play.next(s, v - last, 0.02);
+            last = v;
+            out.push(InflationSample {
+                t_s: out.len() as f64 * 0.02,
+                volume_ul: v,
+                pressure_kpa: AMBIENT + gauge(v) + play.offset_kpa(s) + 0.1 * noise.normal(),
+            });
+        }
+    }
+    out
+}
+
+#[test]
+fn a_relaxing_play_is_learnt_and_taken_out_of_the_loading_fit() {
+    let play = Hysteresis {
+        amplitude_kpa: 0.3,
+        width_ul: 40.0,
+        relax_per_s: 0.7,
+        rate_ul_s: 0.0,
+    };
+    let levels = [250.0, 350.0, 450.0, 550.0, 650.0];
+    // Each level inflated to just before its first sample: the upper
+    // branch, relaxing while the level is held.
+    let per_level = 201;
+    let relaxing = |_: &mut Noise, n: usize| {
+        let t = (n % per_level) as f64 * LOADING_DT_S;
+        0.3 * (-0.7 * t).exp()
+    };
+    let loading = loading_with(&levels, &mut Noise(12), relaxing);
+    let bias = |act: &Actuator<f64>| {
+        levels
+            .iter()
+            .map(|&v| act.transmission_mn_per_kpa.eval(v) / a_true(v) - 1.0)
+            .sum::<f64>()
+            / levels.len() as f64
+    };
+    let (act, report) =
+        fit_actuator(90.0, 3.5, &play_sweeps(&play, &mut Noise(11)), &loading).unwrap();
+    assert_eq!(
+        report.hysteresis.kind,
+        Kind::Play,
+        "{:?}",
+        report.hysteresis
+    );
+    let model = act.hysteresis.unwrap();
+    assert!((model.amplitude_kpa - 0.3).abs() < 0.05, "{model:?}");
+    assert!((0.35..=1.41).contains(&model.relax_per_s), "{model:?}");
+    // Without the model (sweeps without hysteresis) the same levels read
+    // `a` high: the offset falls while the force rises and falls.
+    let (plain, _) = fit_actuator(90.0, 3.5, &sweeps(2, 0.1, &mut Noise(11)), &loading).unwrap();
+    assert!(plain.hysteresis.is_none());
+    let (with, without) = (bias(&act), bias(&plain));
+    assert!(without > 0.003, "{without}");
+    assert!(with.abs() < 0.5 * without, "{with} vs {without}");
 }

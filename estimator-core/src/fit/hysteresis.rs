@@ -7,10 +7,13 @@
 //! ([`PLAY_WIDTHS`]); a rate-dependent branch ([`RATE_SHARES`]). The
 //! simplest whose held-out mean square is within one standard error of
 //! the best is chosen. A play's relaxation at rest is not in the sweeps
-//! (they do not rest on a branch): the loading levels set it
-//! ([`super::relaxation`]).
+//! (they do not rest on a branch): the loading levels, each reached by
+//! inflating or deflating to it and then held, set it ([`relaxation`]),
+//! and their fit of `a` takes the branch's offset out of their pressure.
 
-use super::{InflationSample, SplineFit};
+use heapless::Vec;
+
+use super::{InflationSample, LineFit, LoadingSample, MAX_LEVELS, SplineFit};
 use crate::hysteresis::Hysteresis;
 
 /// A play's widths tried, as shares of the largest volume.
@@ -265,6 +268,105 @@ fn amplitude(
         ss += s * s;
     }
     if ss > 0.0 { (rs / ss).max(0.0) } else { 0.0 }
+}
+
+/// A play's relaxation rates tried on the loading levels (1/s), simplest
+/// first: 0, a branch that lingers, offsets a level by a constant, which
+/// the level's intercept takes whole (as without a model); so does a
+/// branch gone at once (the fastest rate), and a rate-dependent branch,
+/// which is 0 at rest.
+pub const RELAX_RATES: [f64; 18] = [
+    0.0, 0.0625, 0.088, 0.125, 0.177, 0.25, 0.354, 0.5, 0.707, 1.0, 1.41, 2.0, 2.83, 4.0, 5.66,
+    8.0, 11.3, 16.0,
+];
+
+/// One loading level as its branch sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Span {
+    /// Its volume (µL).
+    pub volume_ul: f64,
+    /// Its first and last sample's time (s).
+    pub time_s: [f64; 2],
+}
+
+/// The branch at each level's first sample, `spans` in the order they were
+/// recorded: each level reached from the one before (the first from the
+/// mid-curve at zero volume) over the travel between them, once the branch
+/// has relaxed through the level before.
+pub(super) fn starts(model: &Hysteresis<f64>, spans: &[Span]) -> Vec<f64, MAX_LEVELS> {
+    let (mut s, mut volume_ul) = (0.0, 0.0);
+    let mut out = Vec::new();
+    for span in spans {
+        s = model.next(s, span.volume_ul - volume_ul, 0.0);
+        let _ = out.push(s);
+        s = model.next(s, 0.0, span.time_s[1] - span.time_s[0]);
+        volume_ul = span.volume_ul;
+    }
+    out
+}
+
+/// `P_int`'s branch offset (kPa) at `t_s` in a level whose first sample,
+/// at `first_s`, was on branch `start`: the level's volume is fixed, so
+/// the branch only relaxes.
+pub(super) fn loading_offset_kpa(
+    model: &Hysteresis<f64>,
+    start: f64,
+    first_s: f64,
+    t_s: f64,
+) -> f64 {
+    model.offset_kpa(model.next(start, 0.0, t_s - first_s))
+}
+
+/// A play's relaxation at rest from the loading levels: the rate of
+/// [`RELAX_RATES`] whose branch offset, taken from each sample's pressure
+/// above `P_int` (`p_ext`), best lines the force up with it, level by level
+/// (least squares with intercept); a rate beyond 0 must earn its
+/// parameter (Akaike: `n ln(SSE/n)` lower by at least 2).
+pub(super) fn relaxation(
+    model: &Hysteresis<f64>,
+    spans: &[Span],
+    loading: &[LoadingSample],
+    level_of: impl Fn(&LoadingSample) -> Option<usize>,
+    p_ext: impl Fn(&LoadingSample) -> f64,
+) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    for (k, &relax_per_s) in RELAX_RATES.iter().enumerate() {
+        let m = Hysteresis {
+            relax_per_s,
+            ..*model
+        };
+        let first = starts(&m, spans);
+        let mut fits = [LineFit::default(); MAX_LEVELS];
+        for s in loading {
+            let Some(g) = level_of(s) else { continue };
+            let (Some(fit), Some(&start), Some(span)) =
+                (fits.get_mut(g), first.get(g), spans.get(g))
+            else {
+                continue;
+            };
+            fit.add(
+                p_ext(s) - loading_offset_kpa(&m, start, span.time_s[0], s.t_s),
+                s.force_mn,
+            );
+        }
+        let (mut sse, mut n) = (0.0, 0.0);
+        for fit in fits.iter().take(spans.len()) {
+            if let Some(line) = fit.line(0.0) {
+                let count = fit.count() as f64;
+                sse += line.residual_variance * (count - 2.0);
+                n += count;
+            }
+        }
+        if !(n > 0.0 && sse > 0.0) {
+            return 0.0;
+        }
+        let penalty = if k == 0 { 0.0 } else { 2.0 };
+        let aic = n * libm::log(sse / n) + penalty;
+        if aic < best.0 {
+            best = (aic, relax_per_s);
+        }
+    }
+    best.1
 }
 
 #[cfg(test)]

@@ -36,13 +36,13 @@ mod line;
 mod spline;
 
 pub use errors::{BLOCK_S, CONFORMAL_COVERAGE, Conformal, MIN_BLOCKS};
-pub use hysteresis::{Choice, Kind, PLAY_WIDTHS, RATE_SHARES};
+pub use hysteresis::{Choice, Kind, PLAY_WIDTHS, RATE_SHARES, RELAX_RATES};
 pub use line::{Line, LineFit};
 pub use spline::{Spline, SplineFit};
 
 use heapless::Vec;
 
-use crate::{calibration::Actuator, curve::Curve};
+use crate::{calibration::Actuator, curve::Curve, hysteresis::Hysteresis};
 
 /// Segment counts tried for `P_int`; 1 is the paper's cubic.
 pub const SEGMENT_CANDIDATES: [usize; 8] = [1, 2, 3, 4, 6, 8, 12, 16];
@@ -253,13 +253,14 @@ pub fn fit_actuator(
         NOISE_QUANTILE,
     );
 
-    let (levels, conformal) = fit_levels(
+    let (levels, conformal, model) = fit_levels(
         loading,
         ambient_kpa,
         &p_int_gauge_kpa,
         max_volume_ul,
         inflation,
         &spline,
+        hysteresis.model,
     )?;
     let xs: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.volume_ul).collect();
     let a: Vec<f64, MAX_LEVELS> = levels.iter().map(|l| l.transmission_mn_per_kpa).collect();
@@ -287,7 +288,7 @@ pub fn fit_actuator(
             max_volume_ul,
             conformal.factor,
         ),
-        hysteresis: hysteresis.model,
+        hysteresis: model,
     };
     let report = FitReport {
         sweeps,
@@ -413,8 +414,16 @@ struct Group {
     stiffness: LineFit,
 }
 
-/// Per loading level what it shows, sorted by volume, and the actuator's
-/// conformal factor.
+/// What [`fit_levels`] gives: the levels, the conformal factor and the
+/// hysteresis model.
+type FittedLevels = (Vec<Level, MAX_LEVELS>, Conformal, Option<Hysteresis<f64>>);
+
+/// Per loading level what it shows, sorted by volume, the actuator's
+/// conformal factor, and its hysteresis `model` with a play's relaxation
+/// set by the levels. A level was reached by inflating or deflating to it,
+/// so its `P_int` is on a branch, relaxing while the level is held: `a`
+/// is fitted to the pressure above that branch. The rest of the error
+/// model sees the pressure above the mid-curve, as the step does.
 fn fit_levels(
     loading: &[LoadingSample],
     ambient_kpa: f64,
@@ -422,7 +431,8 @@ fn fit_levels(
     max_volume_ul: f64,
     inflation: &[InflationSample],
     spline: &Spline,
-) -> Result<(Vec<Level, MAX_LEVELS>, Conformal), FitError> {
+    model: Option<Hysteresis<f64>>,
+) -> Result<FittedLevels, FitError> {
     if loading.is_empty() {
         return Err(FitError::NoLoading);
     }
@@ -468,6 +478,38 @@ fn fit_levels(
     if groups.len() < MIN_ERROR_LEVELS {
         return Err(FitError::TooFewLevels(groups.len()));
     }
+    // The levels in the order recorded, and the branch each starts on.
+    let spans: Vec<hysteresis::Span, MAX_LEVELS> = groups
+        .iter()
+        .map(|g| hysteresis::Span {
+            volume_ul: g.volume_sum_ul / g.transmission.count() as f64,
+            time_s: g.time_s,
+        })
+        .collect();
+    let level_of = |s: &LoadingSample| group_of(&groups, s.volume_ul);
+    let model = model.map(|m| {
+        if m.width_ul > 0.0 {
+            let relax_per_s = hysteresis::relaxation(&m, &spans, loading, level_of, p_ext);
+            Hysteresis { relax_per_s, ..m }
+        } else {
+            m
+        }
+    });
+    let play = model.filter(|m| m.width_ul > 0.0);
+    let starts = play.map(|m| hysteresis::starts(&m, &spans));
+    let mut on_branch = [LineFit::default(); MAX_LEVELS];
+    for s in loading {
+        let Some(g) = level_of(s) else { continue };
+        let offset = match (&play, &starts, spans.get(g)) {
+            (Some(m), Some(starts), Some(span)) => starts.get(g).map_or(0.0, |&start| {
+                hysteresis::loading_offset_kpa(m, start, span.time_s[0], s.t_s)
+            }),
+            _ => 0.0,
+        };
+        if let Some(fit) = on_branch.get_mut(g) {
+            fit.add(p_ext(s) - offset, s.force_mn);
+        }
+    }
     let mut levels: Vec<Level, MAX_LEVELS> = Vec::new();
     for (g, group) in groups.iter().enumerate() {
         let volume_ul = group.volume_sum_ul / group.transmission.count() as f64;
@@ -482,8 +524,12 @@ fn fit_levels(
             triples.map(|w| w[0].pressure_kpa - 2.0 * w[1].pressure_kpa + w[2].pressure_kpa),
         );
         let noise_p2 = pressure_white_kpa * pressure_white_kpa;
-        let (Some(a), Some(k)) = (group.transmission.line(noise_p2), group.stiffness.line(0.0))
-        else {
+        let branch = on_branch.get(g).and_then(|fit| fit.line(noise_p2));
+        let (Some(a), Some(mid), Some(k)) = (
+            branch,
+            group.transmission.line(noise_p2),
+            group.stiffness.line(0.0),
+        ) else {
             return Err(FitError::DegenerateLevel { volume_ul });
         };
         for slope in [a.slope, k.slope] {
@@ -511,7 +557,7 @@ fn fit_levels(
             stiffness_variance: held.stiffness_variance,
             pressure_white_kpa,
             pressure_noise_kpa: held.pressure_kpa,
-            p_int_residual_kpa: -a.intercept / a.slope,
+            p_int_residual_kpa: -mid.intercept / mid.slope,
             p_int_misfit_kpa: 0.0,
             rest_offset_kpa,
             reference_noise_mn: held.reference_noise_mn,
@@ -533,7 +579,7 @@ fn fit_levels(
         level_of: sorted,
     };
     let conformal = errors::conformal(&loading, &levels);
-    Ok((levels, conformal))
+    Ok((levels, conformal, model))
 }
 
 /// The `q` quantile of `|x|` by a fixed histogram: two passes, no buffer,

@@ -8,6 +8,7 @@ use estimator_core::{
     calibration::{CALIBRATION_VERSION, MPRLS0025PA_RANGE_KPA},
     fit::{BLOCK_S, CONFORMAL_COVERAGE, FitError, FitReport, LoadingSample, fit_actuator},
     geometry::{PAPER_PHI_DEG, PAPER_Z_MM},
+    hysteresis::Hysteresis,
 };
 use serde::Deserialize;
 
@@ -139,7 +140,8 @@ pub fn run(
         "calibrate: hysteresis by held-out sweep (RMS none/play/rate kPa) [{}]",
         reports
             .iter()
-            .map(hysteresis_summary)
+            .zip(&calibration.actuators)
+            .map(|(r, a)| hysteresis_summary(r, a.hysteresis))
             .collect::<Vec<_>>()
             .join(", ")
     );
@@ -229,7 +231,7 @@ pub fn fit(
 }
 
 /// One actuator's hysteresis model and the held-out RMS that chose it.
-fn hysteresis_summary(report: &FitReport) -> String {
+fn hysteresis_summary(report: &FitReport, model: Option<Hysteresis<f64>>) -> String {
     let h = &report.hysteresis;
     let rms: Vec<String> = h
         .held_out_rms_kpa
@@ -242,7 +244,7 @@ fn hysteresis_summary(report: &FitReport) -> String {
             }
         })
         .collect();
-    let model = match h.model {
+    let model = match model {
         Some(m) if m.rate_ul_s > 0.0 => {
             format!("rate {:.2} kPa at {:.0} µL/s", m.amplitude_kpa, m.rate_ul_s)
         }
