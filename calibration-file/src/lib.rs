@@ -30,12 +30,22 @@
 //! transmission_sd_mn_per_kpa = 0.25
 //! stiffness_sd_n_per_mm = 0.0005
 //! shared_offset_kpa = 0.02  # optional: 0 in files from before it
+//!
+//! [actuator.hysteresis]     # optional: none where the sweeps show none,
+//! amplitude_kpa = 0.29      # and in files from before it
+//! width_ul = 29.0           # a play; or 0 and rate_ul_s > 0
+//! relax_per_s = 0.71
+//! rate_ul_s = 0.0
 //! ```
+//!
+//! The hysteresis model is the file's, not the device blob's (postcard of
+//! [`Calibration`], which skips it: the step does not use it yet); the
+//! `id` covers it where there is one.
 
 pub use estimator_core;
 use estimator_core::{
     Actuator, Calibration, CalibrationError, Estimator, MAX_ACTUATORS,
-    calibration::CALIBRATION_VERSION, geometry::GeometryError,
+    calibration::CALIBRATION_VERSION, geometry::GeometryError, hysteresis::Hysteresis,
 };
 use serde::{Deserialize, Serialize};
 
@@ -70,7 +80,29 @@ struct FileOut<'a> {
     format: &'a str,
     id: u32,
     sensor_range_kpa: [f64; 2],
-    actuator: &'a [Actuator<f64>],
+    actuator: Vec<ActuatorOut<'a>>,
+}
+
+/// An actuator as the file holds it: its hysteresis model (which the
+/// device's blob does not carry) as an optional table.
+#[derive(Serialize)]
+struct ActuatorOut<'a> {
+    #[serde(flatten)]
+    actuator: &'a Actuator<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    hysteresis: Option<Hysteresis<f64>>,
+}
+
+/// The actuators' hysteresis models, read beside the rest of the file.
+#[derive(Deserialize)]
+struct Hystereses {
+    actuator: Vec<ActuatorHysteresis>,
+}
+
+#[derive(Deserialize)]
+struct ActuatorHysteresis {
+    #[serde(default)]
+    hysteresis: Option<Hysteresis<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -86,7 +118,17 @@ struct FileIn {
 /// different calibrations are told apart on the device and in logs.
 pub fn assign_id(calibration: &mut Calibration<f64>) {
     calibration.id = 0;
-    let bytes = postcard::to_stdvec(&*calibration).unwrap_or_default();
+    let mut bytes = postcard::to_stdvec(&*calibration).unwrap_or_default();
+    // The hysteresis models too, where there are any (none: the id of a
+    // file from before them).
+    let models: Vec<Option<Hysteresis<f64>>> = calibration
+        .actuators
+        .iter()
+        .map(|a| a.hysteresis.model())
+        .collect();
+    if models.iter().any(Option::is_some) {
+        bytes.extend(postcard::to_stdvec(&models).unwrap_or_default());
+    }
     calibration.id = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC).checksum(&bytes);
 }
 
@@ -96,7 +138,14 @@ pub fn to_toml(calibration: &Calibration<f64>) -> Result<String, toml::ser::Erro
         format: FORMAT,
         id: calibration.id,
         sensor_range_kpa: calibration.sensor_range_kpa,
-        actuator: &calibration.actuators,
+        actuator: calibration
+            .actuators
+            .iter()
+            .map(|actuator| ActuatorOut {
+                actuator,
+                hysteresis: actuator.hysteresis.model(),
+            })
+            .collect(),
     })
 }
 
@@ -113,11 +162,12 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         column,
         message,
     };
-    let file: FileIn = toml::from_str(text).map_err(|e| {
+    let invalid = |e: toml::de::Error| {
         let place = e.span().map_or((None, None), |s| at(s.start));
         let message = e.message().lines().next().unwrap_or("invalid").to_string();
         error(place, format!("not a valid calibration: {message}"))
-    })?;
+    };
+    let file: FileIn = toml::from_str(text).map_err(invalid)?;
     if file.format != FORMAT {
         let message = format!("format is '{}', this program reads '{FORMAT}'", file.format);
         return Err(error((Some(1), None), message));
@@ -129,11 +179,27 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         ));
     }
     let spans: Vec<usize> = file.actuator.iter().map(|a| a.span().start).collect();
+    let models = toml::from_str::<Hystereses>(text)
+        .map_err(invalid)?
+        .actuator;
     let calibration = Calibration {
         version: CALIBRATION_VERSION,
         id: file.id,
         sensor_range_kpa: file.sensor_range_kpa,
-        actuators: file.actuator.into_iter().map(|a| a.into_inner()).collect(),
+        actuators: file
+            .actuator
+            .into_iter()
+            .zip(
+                models
+                    .iter()
+                    .map(|m| m.hysteresis)
+                    .chain(std::iter::repeat(None)),
+            )
+            .map(|(a, h)| Actuator {
+                hysteresis: h.unwrap_or_default(),
+                ..a.into_inner()
+            })
+            .collect(),
     };
     Estimator::new(calibration).map_err(|e| {
         let actuator = match e {
@@ -152,4 +218,61 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         };
         error(place, format!("invalid calibration: {e}{value}"))
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SAMPLE: &str = include_str!("../../data/sample/calibration.toml");
+
+    #[test]
+    fn the_hysteresis_reads_back_and_a_file_without_it_has_none() {
+        let estimator = parse(SAMPLE).unwrap();
+        let calibration = estimator.calibration();
+        assert!(
+            calibration
+                .actuators
+                .iter()
+                .all(|a| a.hysteresis.model().is_some())
+        );
+        assert_eq!(to_toml(calibration).unwrap(), SAMPLE);
+        let mut without = String::new();
+        let mut skipping = false;
+        for line in SAMPLE.lines() {
+            if line.starts_with('[') {
+                skipping = line == "[actuator.hysteresis]";
+            }
+            if !skipping {
+                without.push_str(line);
+                without.push('\n');
+            }
+        }
+        let old = parse(&without).unwrap();
+        assert!(
+            old.calibration()
+                .actuators
+                .iter()
+                .all(|a| a.hysteresis.model().is_none())
+        );
+        // The id covers the models: without them it is another.
+        let mut a = calibration.clone();
+        let mut b = old.calibration().clone();
+        assign_id(&mut a);
+        assign_id(&mut b);
+        assert_ne!(a.id, b.id);
+    }
+
+    #[test]
+    fn a_malformed_or_invalid_hysteresis_is_refused_at_its_place() {
+        let bad = SAMPLE.replacen("amplitude_kpa = ", "amplitude_kpa = \"x\" # ", 1);
+        let e = parse(&bad).unwrap_err();
+        assert!(
+            e.line.is_some() && e.message.contains("not a valid calibration"),
+            "{e}"
+        );
+        let mixed = SAMPLE.replacen("width_ul = 0.0", "width_ul = 10.0", 1);
+        let e = parse(&mixed).unwrap_err();
+        assert!(e.message.contains("hysteresis"), "{e}");
+    }
 }

@@ -51,10 +51,13 @@ pub struct Actuator<T: Real> {
     #[serde(default)]
     pub error_model: Vec<ErrorLevel<T>, MAX_ERROR_LEVELS>,
     /// How `P_int` departs from its mid-curve by the branch the membrane
-    /// is on; `None` where the sweeps showed none beyond their noise, or
-    /// in a calibration written before hysteresis models.
-    #[serde(default)]
-    pub hysteresis: Option<Hysteresis<T>>,
+    /// is on; none (all zero) where the sweeps showed none beyond their
+    /// noise, or in a calibration written before hysteresis models. The
+    /// calibration file holds it (`calibration-file`); the device's blob
+    /// does not, for the step does not use it yet (carried, its decoder
+    /// alone moved the M7 step's count by 300 to 750 instructions).
+    #[serde(skip)]
+    pub hysteresis: Hysteresis<T>,
 }
 
 /// A whole robot's calibration.
@@ -252,9 +255,9 @@ impl<T: Real> Actuator<T> {
         }
         error_model::validate(&self.error_model)
             .map_err(|error| CalibrationError::ErrorModel { actuator, error })?;
-        if let Some(h) = &self.hysteresis {
-            h.validate().map_err(|_| value(Field::Hysteresis))?;
-        }
+        self.hysteresis
+            .validate()
+            .map_err(|_| value(Field::Hysteresis))?;
         for (field, curve) in &curves[1..] {
             let (min, _) = curve.range_over(lo, hi);
             if !(min > T::zero()) {
@@ -340,7 +343,7 @@ impl<T: Real> Calibration<T> {
                     transmission_mn_per_kpa: a.transmission_mn_per_kpa.cast(),
                     stiffness_n_per_mm: a.stiffness_n_per_mm.cast(),
                     error_model: a.error_model.iter().map(ErrorLevel::cast).collect(),
-                    hysteresis: a.hysteresis.as_ref().map(Hysteresis::cast),
+                    hysteresis: a.hysteresis.cast(),
                 })
                 .collect(),
         }

@@ -13,8 +13,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::Real;
 
-/// One actuator's hysteresis model.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// One actuator's hysteresis model; all zero (the default) is none: the
+/// mid-curve alone.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(bound = "T: Real")]
 pub struct Hysteresis<T: Real> {
     /// The inflating branch's offset above the mid-curve (kPa, ≥ 0); the
@@ -36,6 +37,12 @@ pub struct Hysteresis<T: Real> {
 pub struct InvalidHysteresis;
 
 impl<T: Real> Hysteresis<T> {
+    /// The model, or `None` for none (neither a play nor a rate branch).
+    pub fn model(&self) -> Option<Self> {
+        let z = T::zero();
+        (self.width_ul != z || self.rate_ul_s != z).then_some(*self)
+    }
+
     /// The branch after the volume moved by `dv_ul` in `dt_s` from
     /// branch `s`.
     pub fn next(&self, s: T, dv_ul: T, dt_s: T) -> T {
@@ -59,9 +66,9 @@ impl<T: Real> Hysteresis<T> {
         self.amplitude_kpa * s
     }
 
-    /// Finite and non-negative, and either a play (`width_ul > 0`,
-    /// `rate_ul_s = 0`) or rate-dependent (`rate_ul_s > 0`, `width_ul = 0`,
-    /// `relax_per_s = 0`).
+    /// All zero (none), or finite and non-negative and either a play
+    /// (`width_ul > 0`, `rate_ul_s = 0`) or rate-dependent (`rate_ul_s > 0`,
+    /// `width_ul = 0`, `relax_per_s = 0`).
     pub fn validate(&self) -> Result<(), InvalidHysteresis> {
         let z = T::zero();
         let values = [
@@ -73,7 +80,7 @@ impl<T: Real> Hysteresis<T> {
         let finite = values.iter().all(|x| x.is_finite() && *x >= z);
         let play = self.width_ul > z && self.rate_ul_s == z;
         let rate = self.rate_ul_s > z && self.width_ul == z && self.relax_per_s == z;
-        if finite && (play || rate) {
+        if finite && (play || rate) || values.iter().all(|x| *x == z) {
             Ok(())
         } else {
             Err(InvalidHysteresis)
@@ -154,5 +161,9 @@ mod tests {
             ..play(0.0)
         };
         assert!(nan.validate().is_err());
+        let none = Hysteresis::<f64>::default();
+        assert!(none.validate().is_ok());
+        assert!(none.model().is_none());
+        assert_eq!(play(0.5).model(), Some(play(0.5)));
     }
 }

@@ -288,13 +288,13 @@ fn calibration_is_validated() {
             relax_per_s: 0.5,
             rate_ul_s: 0.0,
         };
-    assert_eq!(bad(|c| c.actuators[2].hysteresis = Some(PLAY)), None);
+    assert_eq!(bad(|c| c.actuators[2].hysteresis = PLAY), None);
     assert_eq!(
         bad(|c| {
-            c.actuators[2].hysteresis = Some(estimator_core::hysteresis::Hysteresis {
+            c.actuators[2].hysteresis = estimator_core::hysteresis::Hysteresis {
                 rate_ul_s: 60.0,
                 ..PLAY
-            })
+            }
         }),
         Some(CalibrationError::Value {
             actuator: 3,

@@ -506,13 +506,13 @@ fn a_relaxing_play_is_learnt_and_taken_out_of_the_loading_fit() {
         "{:?}",
         report.hysteresis
     );
-    let model = act.hysteresis.unwrap();
+    let model = act.hysteresis.model().unwrap();
     assert!((model.amplitude_kpa - 0.3).abs() < 0.05, "{model:?}");
     assert!((0.35..=1.41).contains(&model.relax_per_s), "{model:?}");
     // Without the model (sweeps without hysteresis) the same levels read
     // `a` high: the offset falls while the force rises and falls.
     let (plain, _) = fit_actuator(90.0, 3.5, &sweeps(2, 0.1, &mut Noise(11)), &loading).unwrap();
-    assert!(plain.hysteresis.is_none());
+    assert!(plain.hysteresis.model().is_none());
     let (with, without) = (bias(&act), bias(&plain));
     assert!(without > 0.003, "{without}");
     assert!(with.abs() < 0.5 * without, "{with} vs {without}");

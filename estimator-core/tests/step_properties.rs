@@ -112,7 +112,7 @@ fn actuator() -> impl Strategy<Value = Actuator<f64>> {
                         })
                         .into_iter()
                         .collect(),
-                    hysteresis: None,
+                    hysteresis: Default::default(),
                 }
             },
         )

@@ -168,7 +168,7 @@ fn plain() -> Calibration<f64> {
             stiffness_n_per_mm: quadratic(polyfit2(&v, &k), 0.0, vmax),
             // The paper has no error model.
             error_model: heapless::Vec::new(),
-            hysteresis: None,
+            hysteresis: Default::default(),
         });
     }
     Calibration {

@@ -532,7 +532,11 @@ fn calibration_upload_and_settings() {
 #[test]
 fn the_in_place_decode_agrees_with_postcard_and_refuses_every_truncation() {
     use firmware::device::{CalibrationRefusal, load_calibration};
-    let device = calibration().cast::<f32>();
+    let mut device = calibration().cast::<f32>();
+    // The blob does not carry the hysteresis models.
+    for a in &mut device.actuators {
+        a.hysteresis = Default::default();
+    }
     let blob = postcard::to_stdvec(&device).unwrap();
     let (mut staging, mut slot) = (Calibration::empty([f32::NAN; 2]), None);
     load_calibration(&blob, 6, &mut staging, &mut slot).unwrap();

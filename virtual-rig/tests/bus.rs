@@ -53,7 +53,7 @@ fn actuator(i: usize) -> Actuator<f64> {
             shared_offset_kpa: 0.0,
         })
         .collect(),
-        hysteresis: None,
+        hysteresis: Default::default(),
     }
 }
 

@@ -81,19 +81,25 @@ fn branch_at(model: &Hysteresis<f64>, inflation: &[InflationSample], i: usize, s
         i.checked_sub(1).and_then(|j| inflation.get(j)),
         inflation.get(i),
     ) {
-        (Some(a), Some(b)) => model.next(s, b.volume_ul - a.volume_ul, b.t_s - a.t_s),
+        (Some(a), Some(b)) => model.next(s, b.volume_ul - a.volume_ul, step_s(a, b)),
         _ => s,
     }
+}
+
+/// The time from sample `a` to `b` (s), to the microsecond: recordings
+/// keep times to a few digits, and a step of 10 ms written at 230.00 s
+/// must read as one written at 0.00 s (either layout of the same sweeps
+/// then gives the same model).
+fn step_s(a: &InflationSample, b: &InflationSample) -> f64 {
+    libm::round((b.t_s - a.t_s) * 1e6) * 1e-6
 }
 
 /// The median of the sweeps' speed where they move (µL/s), NaN without
 /// increasing times.
 fn median_speed(inflation: &[InflationSample]) -> f64 {
-    let speed = |w: &[InflationSample]| {
-        let dt = w[1].t_s - w[0].t_s;
-        (w[1].volume_ul - w[0].volume_ul).abs() / dt
-    };
-    if inflation.windows(2).any(|w| !(w[1].t_s - w[0].t_s > 0.0)) {
+    let speed =
+        |w: &[InflationSample]| (w[1].volume_ul - w[0].volume_ul).abs() / step_s(&w[0], &w[1]);
+    if inflation.windows(2).any(|w| !(step_s(&w[0], &w[1]) > 0.0)) {
         return f64::NAN;
     }
     let moving = inflation.windows(2).map(speed).filter(|&v| v > 0.0);

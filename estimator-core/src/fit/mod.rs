@@ -288,7 +288,7 @@ pub fn fit_actuator(
             max_volume_ul,
             conformal.factor,
         ),
-        hysteresis: model,
+        hysteresis: model.unwrap_or_default(),
     };
     let report = FitReport {
         sweeps,

@@ -32,7 +32,7 @@ pub fn actuator(phi_deg: f64, z_mm: f64, k_scale: f64) -> Actuator<f64> {
         transmission_mn_per_kpa: cubic(285.0, 665.0, [80.0, -0.06, 0.0, 0.0]),
         stiffness_n_per_mm: cubic(285.0, 665.0, [0.0, k_scale * 1.0e-3, 0.0, 0.0]),
         error_model: error_model(0.1),
-        hysteresis: None,
+        hysteresis: Default::default(),
     }
 }
 

@@ -141,7 +141,7 @@ pub fn run(
         reports
             .iter()
             .zip(&calibration.actuators)
-            .map(|(r, a)| hysteresis_summary(r, a.hysteresis))
+            .map(|(r, a)| hysteresis_summary(r, a.hysteresis.model()))
             .collect::<Vec<_>>()
             .join(", ")
     );
