@@ -8,6 +8,7 @@ use estimator_core::{
     calibration::{CALIBRATION_VERSION, MPRLS0025PA_RANGE_KPA},
     fit::{BLOCK_S, CONFORMAL_COVERAGE, FitError, FitReport, LoadingSample, fit_actuator},
     geometry::{PAPER_PHI_DEG, PAPER_Z_MM},
+    hysteresis::Hysteresis,
 };
 use serde::Deserialize;
 
@@ -135,6 +136,15 @@ pub fn run(
         100.0 * expected_coverage(&reports),
         100.0 * CONFORMAL_COVERAGE,
     );
+    eprintln!(
+        "calibrate: hysteresis by held-out sweep (RMS none/play/rate kPa) [{}]",
+        reports
+            .iter()
+            .zip(&calibration.actuators)
+            .map(|(r, a)| hysteresis_summary(r, a.hysteresis.model()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok((calibration, reports))
 }
 
@@ -218,6 +228,33 @@ pub fn fit(
         )
     })?;
     Ok((calibration, reports))
+}
+
+/// One actuator's hysteresis model and the held-out RMS that chose it.
+fn hysteresis_summary(report: &FitReport, model: Option<Hysteresis<f64>>) -> String {
+    let h = &report.hysteresis;
+    let rms: Vec<String> = h
+        .held_out_rms_kpa
+        .iter()
+        .map(|r| {
+            if r.is_finite() {
+                format!("{r:.3}")
+            } else {
+                "-".into()
+            }
+        })
+        .collect();
+    let model = match model {
+        Some(m) if m.rate_ul_s > 0.0 => {
+            format!("rate {:.2} kPa at {:.0} µL/s", m.amplitude_kpa, m.rate_ul_s)
+        }
+        Some(m) => format!(
+            "play {:.2} kPa over {:.0} µL, relax {:.2}/s",
+            m.amplitude_kpa, m.width_ul, m.relax_per_s
+        ),
+        None => "none".into(),
+    };
+    format!("{model} ({})", rms.join("/"))
 }
 
 /// The coverage the actuators' held-out forces expect, all actuators
