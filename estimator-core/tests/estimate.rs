@@ -155,32 +155,18 @@ fn a_missing_reading_is_a_sensor_fault() {
         "the other actuators are still estimated"
     );
     assert!(e.wrench.fx_mn.is_nan() && e.deflection.dx_mm.is_nan() && e.tip_mm.is_nan());
+    let faulted = |r: &Reading<f64>| {
+        let (mut preload, mut contact) = (Preload::default(), ContactState::default());
+        est.step(&Settings::default(), r, 0, &mut preload, &mut contact)
+            .status
+            .contains(Status::SENSOR_FAULT)
+    };
     // Outside the sensor's range is a fault too.
     r.pressures_kpa[3] = 200.0;
-    assert!(
-        est.step(
-            &Settings::default(),
-            &r,
-            0,
-            &mut Preload::default(),
-            &mut ContactState::default()
-        )
-        .status
-        .contains(Status::SENSOR_FAULT)
-    );
+    assert!(faulted(&r));
     r.pressures_kpa[3] = 120.0;
     r.volumes_ul[2] = f64::INFINITY;
-    assert!(
-        est.step(
-            &Settings::default(),
-            &r,
-            0,
-            &mut Preload::default(),
-            &mut ContactState::default()
-        )
-        .status
-        .contains(Status::SENSOR_FAULT)
-    );
+    assert!(faulted(&r));
 }
 
 #[test]

@@ -110,6 +110,30 @@ fn replay(est: &Estimator<f64>, readings: &[Reading<f64>]) -> Vec<Estimate<f64>>
         .collect()
 }
 
+/// After a lead-in taken whole by [`History::lead_in`] at each of `cuts`,
+/// the next `rows` steps give the rows of the whole replay.
+fn lead_ins_match(
+    est: &Estimator<f64>,
+    readings: &[Reading<f64>],
+    whole: &[Estimate<f64>],
+    cuts: impl Iterator<Item = usize>,
+    rows: usize,
+) {
+    let settings = Settings::default();
+    for cut in cuts {
+        let mut history = History::default();
+        history.lead_in(est, &settings, &readings[cut.saturating_sub(LEAD_IN)..cut]);
+        for (row, (a, r)) in whole.iter().zip(readings).enumerate().skip(cut).take(rows) {
+            let b = history.step(est, &settings, r);
+            assert_eq!(
+                format!("{a:?}"),
+                format!("{b:?}"),
+                "row {row}, cut at {cut}"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_lead_in_taken_whole_leaves_the_preloads_as_stepping_each_reading_would() {
     let est = estimator();
@@ -139,24 +163,18 @@ fn a_lead_in_taken_whole_leaves_the_preloads_as_stepping_each_reading_would() {
     );
     assert_ne!(format!("{:?}", whole[450]), format!("{unlearnt:?}"));
     // The last row learnt from, 399, is kept to the end of row 1399.
-    for cut in (0..readings.len()).step_by(53).chain(1395..1405) {
-        let mut history = History::default();
-        history.lead_in(&est, &settings, &readings[cut.saturating_sub(LEAD_IN)..cut]);
-        for (row, (a, r)) in whole.iter().zip(&readings).enumerate().skip(cut).take(600) {
-            let b = history.step(&est, &settings, r);
-            assert_eq!(
-                format!("{a:?}"),
-                format!("{b:?}"),
-                "row {row}, cut at {cut}"
-            );
-        }
-    }
+    lead_ins_match(
+        &est,
+        &readings,
+        &whole,
+        (0..readings.len()).step_by(53).chain(1395..1405),
+        600,
+    );
 }
 
 #[test]
 fn a_lead_in_taken_whole_leaves_the_contact_held_as_stepping_each_reading_would() {
     let est = estimator();
-    let settings = Settings::default();
     let threshold_mn = est.calibration().actuators[1].noise_floor_mn;
     // Actuator 2 above its threshold, then just under it (within the band,
     // where its history decides), in runs about as long as the hold.
@@ -178,18 +196,7 @@ fn a_lead_in_taken_whole_leaves_the_contact_held_as_stepping_each_reading_would(
         })
         .count();
     assert!(held > 100, "{held} rows held: the band is not exercised");
-    for cut in 0..readings.len() {
-        let mut history = History::default();
-        history.lead_in(&est, &settings, &readings[cut.saturating_sub(LEAD_IN)..cut]);
-        for (row, (a, r)) in whole.iter().zip(&readings).enumerate().skip(cut).take(40) {
-            let b = history.step(&est, &settings, r);
-            assert_eq!(
-                format!("{a:?}"),
-                format!("{b:?}"),
-                "row {row}, cut at {cut}"
-            );
-        }
-    }
+    lead_ins_match(&est, &readings, &whole, 0..readings.len(), 40);
 }
 
 proptest! {

@@ -13,7 +13,7 @@
 
 use heapless::Vec;
 
-use super::{InflationSample, LineFit, LoadingSample, MAX_LEVELS, SplineFit};
+use super::{BLOCK_S, InflationSample, LineFit, LoadingSample, MAX_LEVELS, SplineFit};
 use crate::hysteresis::Hysteresis;
 
 /// A play's widths tried, as shares of the largest volume.
@@ -327,7 +327,10 @@ pub(super) fn loading_offset_kpa(
 /// [`RELAX_RATES`] whose branch offset, taken from each sample's pressure
 /// above `P_int` (`p_ext`), best lines the force up with it, level by level
 /// (least squares with intercept); a rate beyond 0 must earn its
-/// parameter (Akaike: `n ln(SSE/n)` lower by at least 2).
+/// parameter (Akaike: `n ln(SSE/n)` lower by at least 2, `n` the levels'
+/// blocks of [`BLOCK_S`], not their samples: a viscoelastic loop under load
+/// leaves residuals that run together for seconds, and counted sample by
+/// sample they would buy a relaxation that is not there).
 pub(super) fn relaxation(
     model: &Hysteresis<f64>,
     spans: &[Span],
@@ -355,19 +358,20 @@ pub(super) fn relaxation(
                 s.force_mn,
             );
         }
-        let (mut sse, mut n) = (0.0, 0.0);
-        for fit in fits.iter().take(spans.len()) {
+        let (mut sse, mut n, mut blocks) = (0.0, 0.0, 0.0);
+        for (fit, span) in fits.iter().zip(spans) {
             if let Some(line) = fit.line(0.0) {
                 let count = fit.count() as f64;
                 sse += line.residual_variance * (count - 2.0);
                 n += count;
+                blocks += ((span.time_s[1] - span.time_s[0]) / BLOCK_S).max(1.0);
             }
         }
         if !(n > 0.0 && sse > 0.0) {
             return 0.0;
         }
         let penalty = if k == 0 { 0.0 } else { 2.0 };
-        let aic = n * libm::log(sse / n) + penalty;
+        let aic = blocks * libm::log(sse / n) + penalty;
         if aic < best.0 {
             best = (aic, relax_per_s);
         }
