@@ -181,20 +181,21 @@ fn check_steps(
             ..Settings::default()
         };
         let reading = vector.reading();
-        let mut preload = vector.preload.clone();
-        let mut contact = vector.contact;
-        let mut filter = vector.filter.clone();
+        let mut carried = carried_before(&vector);
         let estimate = step::step(
             estimator,
             &settings,
             &reading,
             vector.moving,
-            &mut preload,
-            &mut contact,
-            &mut filter,
+            &mut carried,
             vector.elapsed_us,
         );
         check_estimate(&mut tally, &vector, &estimate);
+        let step::Carried {
+            preload,
+            contact,
+            filter,
+        } = carried;
         if preload != vector.preload_after {
             say!("mismatch preload {}", vector.label);
             frame_failures += 1;
@@ -291,9 +292,7 @@ fn measure_step(
 ) -> Result<(u32, usize), &'static str> {
     // The calls take the state on from each other (ticked, maybe learnt
     // once more): a copy per call would count the copy.
-    let mut preload = vector.preload.clone();
-    let mut contact = vector.contact;
-    let mut filter = vector.filter.clone();
+    let mut carried = carried_before(vector);
     let (moving, elapsed_us) = (vector.moving, vector.elapsed_us);
     let mut once = || {
         black_box(step::step(
@@ -301,9 +300,7 @@ fn measure_step(
             black_box(&settings),
             black_box(&reading),
             black_box(moving),
-            black_box(&mut preload),
-            black_box(&mut contact),
-            black_box(&mut filter),
+            black_box(&mut carried),
             black_box(elapsed_us),
         ));
     };
@@ -312,6 +309,15 @@ fn measure_step(
         .map_err(|_| "step count overflowed")?;
     let bytes = stack::used(&mut once).map_err(|_| "stack window exceeded")?;
     Ok((insns, bytes))
+}
+
+/// The step's state before `vector`'s reading, as the host had it.
+fn carried_before(vector: &StepVector) -> step::Carried {
+    step::Carried {
+        preload: vector.preload.clone(),
+        contact: vector.contact,
+        filter: vector.filter.clone(),
+    }
 }
 
 /// The counting method's own check: a body of known length counted.

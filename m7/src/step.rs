@@ -6,6 +6,15 @@
 
 use estimator_core::{ContactState, Estimate, Estimator, Filter, Preload, Reading, Settings};
 
+/// What the step carries from one reading to the next, as the device
+/// keeps it: the preloads learnt, the contact's history, the filter.
+#[derive(Debug, Clone)]
+pub struct Carried {
+    pub preload: Preload<f32>,
+    pub contact: ContactState,
+    pub filter: Filter<f32>,
+}
+
 /// One estimate, as the device loop runs it.
 #[cfg(not(feature = "regression-pinv"))]
 #[inline(never)]
@@ -14,11 +23,14 @@ pub fn step(
     settings: &Settings<f32>,
     reading: &Reading<f32>,
     moving: u8,
-    preload: &mut Preload<f32>,
-    contact: &mut ContactState,
-    filter: &mut Filter<f32>,
+    carried: &mut Carried,
     elapsed_us: u32,
 ) -> Estimate<f32> {
+    let Carried {
+        preload,
+        contact,
+        filter,
+    } = carried;
     let mut e = estimator.step(settings, reading, moving, preload, contact);
     filter.apply(settings, elapsed_us, &mut e);
     e
@@ -32,11 +44,14 @@ pub fn step(
     settings: &Settings<f32>,
     reading: &Reading<f32>,
     moving: u8,
-    preload: &mut Preload<f32>,
-    contact: &mut ContactState,
-    filter: &mut Filter<f32>,
+    carried: &mut Carried,
     elapsed_us: u32,
 ) -> Estimate<f32> {
+    let Carried {
+        preload,
+        contact,
+        filter,
+    } = carried;
     use estimator_core::{MAX_ACTUATORS, tip_mm};
     use nalgebra::Vector4;
 
