@@ -1,10 +1,10 @@
 //! What a row's estimate depends on of the rows before it, kept the same
 //! way on the device, in `estimate` and on the M7: the volumes' motion,
 //! the plausibility monitor, the learnt preloads and the contact history.
-//! Each is a function of a bounded window of past readings, so a replay cut into chunks gives
-//! the rows of the whole after [`LEAD_IN`] readings of lead-in, taken
-//! with [`History::lead_in`] (or each with [`History::step`], as the
-//! device takes it).
+//! Each is a function of a bounded window of past readings, so a replay
+//! cut into chunks gives the rows of the whole after [`LEAD_IN`] readings
+//! of lead-in, taken with [`History::lead_in`] (or each with
+//! [`History::step`], as the device takes it).
 
 use crate::{
     Estimate, Estimator, Reading, Real, Settings, Status,

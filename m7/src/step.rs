@@ -15,6 +15,27 @@ pub struct Carried {
     pub filter: Filter<f32>,
 }
 
+impl Carried {
+    /// The core's step before the filter, which takes this reading into
+    /// the preloads and the contact's history.
+    #[inline(always)]
+    fn unfiltered(
+        &mut self,
+        estimator: &Estimator<f32>,
+        settings: &Settings<f32>,
+        reading: &Reading<f32>,
+        moving: u8,
+    ) -> Estimate<f32> {
+        estimator.step(
+            settings,
+            reading,
+            moving,
+            &mut self.preload,
+            &mut self.contact,
+        )
+    }
+}
+
 /// One estimate, as the device loop runs it.
 #[cfg(not(feature = "regression-pinv"))]
 #[inline(never)]
@@ -26,13 +47,8 @@ pub fn step(
     carried: &mut Carried,
     elapsed_us: u32,
 ) -> Estimate<f32> {
-    let Carried {
-        preload,
-        contact,
-        filter,
-    } = carried;
-    let mut e = estimator.step(settings, reading, moving, preload, contact);
-    filter.apply(settings, elapsed_us, &mut e);
+    let mut e = carried.unfiltered(estimator, settings, reading, moving);
+    carried.filter.apply(settings, elapsed_us, &mut e);
     e
 }
 
@@ -47,17 +63,12 @@ pub fn step(
     carried: &mut Carried,
     elapsed_us: u32,
 ) -> Estimate<f32> {
-    let Carried {
-        preload,
-        contact,
-        filter,
-    } = carried;
     use estimator_core::{MAX_ACTUATORS, tip_mm};
     use nalgebra::Vector4;
 
-    let mut e = estimator.step(settings, reading, moving, preload, contact);
+    let mut e = carried.unfiltered(estimator, settings, reading, moving);
     if !e.status.is_empty() {
-        filter.apply(settings, elapsed_us, &mut e);
+        carried.filter.apply(settings, elapsed_us, &mut e);
         return e;
     }
     let mut k = [0.0f32; MAX_ACTUATORS];
@@ -81,6 +92,6 @@ pub fn step(
         e.deflection.thy_rad = u[3];
         e.tip_mm = tip_mm(&u, settings.lever_mm);
     }
-    filter.apply(settings, elapsed_us, &mut e);
+    carried.filter.apply(settings, elapsed_us, &mut e);
     e
 }

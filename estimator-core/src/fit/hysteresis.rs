@@ -107,12 +107,12 @@ fn median_speed(inflation: &[InflationSample]) -> f64 {
 }
 
 /// Chooses the model of one actuator: `fold_of` assigns each sample to
-/// one of two sweeps' folds (`sweeps` found), `segments` is `P_int`'s.
+/// one of two sweeps' folds (`sweeps` found), `full` is `P_int` fitted on
+/// all of them (each fold's curve has as many segments).
 pub(super) fn choose(
     inflation: &[InflationSample],
     fold_of: impl Fn(usize) -> usize,
     sweeps: usize,
-    segments: usize,
     max_volume_ul: f64,
     full: &super::Spline,
 ) -> Choice {
@@ -125,7 +125,7 @@ pub(super) fn choose(
         return nothing;
     }
     let fitted = [0, 1].map(|k| {
-        let mut fit = SplineFit::new(segments, 0.0, max_volume_ul)?;
+        let mut fit = SplineFit::new(full.segments(), 0.0, max_volume_ul)?;
         for (i, s) in inflation.iter().enumerate() {
             if fold_of(i) == k {
                 fit.add(s.volume_ul, s.pressure_kpa);
@@ -422,7 +422,7 @@ mod tests {
         let spline: Spline = fit.solve().expect("solved");
         let (fold_of, sweeps) = folds(inflation, 500.0);
         assert_eq!(sweeps, 2);
-        choose(inflation, fold_of, sweeps, 2, 500.0, &spline)
+        choose(inflation, fold_of, sweeps, 500.0, &spline)
     }
 
     #[test]

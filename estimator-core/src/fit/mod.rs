@@ -233,14 +233,7 @@ pub fn fit_actuator(
     }
     let (spline, sweeps, cross_validation) = fit_internal_pressure(inflation, max_volume_ul)?;
     let (fold_of, _) = folds(inflation, max_volume_ul);
-    let hysteresis = hysteresis::choose(
-        inflation,
-        fold_of,
-        sweeps,
-        spline.segments(),
-        max_volume_ul,
-        &spline,
-    );
+    let hysteresis = hysteresis::choose(inflation, fold_of, sweeps, max_volume_ul, &spline);
 
     // The fitted pressure at zero volume: unbiased by the samples just above
     // zero that a "near zero" mean would take in.
@@ -487,15 +480,12 @@ fn fit_levels(
         })
         .collect();
     let level_of = |s: &LoadingSample| group_of(&groups, s.volume_ul);
-    let model = model.map(|m| {
-        if m.width_ul > 0.0 {
-            let relax_per_s = hysteresis::relaxation(&m, &spans, loading, level_of, p_ext);
-            Hysteresis { relax_per_s, ..m }
-        } else {
-            m
-        }
+    // A play's relaxation from the levels; a rate branch has none.
+    let play = model.filter(|m| m.width_ul > 0.0).map(|m| Hysteresis {
+        relax_per_s: hysteresis::relaxation(&m, &spans, loading, level_of, p_ext),
+        ..m
     });
-    let play = model.filter(|m| m.width_ul > 0.0);
+    let model = play.or(model);
     let starts = play.map(|m| hysteresis::starts(&m, &spans));
     let mut on_branch = [LineFit::default(); MAX_LEVELS];
     for s in loading {
