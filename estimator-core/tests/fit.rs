@@ -69,11 +69,24 @@ fn loading(levels: &[f64], noise: &mut Noise) -> Vec<LoadingSample> {
 fn loading_with(
     levels: &[f64],
     noise: &mut Noise,
+    extra: impl FnMut(&mut Noise, usize) -> f64,
+) -> Vec<LoadingSample> {
+    loading_resting(levels, 0, noise, extra)
+}
+
+/// As [`loading_with`], each level with `rest` samples without load
+/// (before the tube's contact) before its pressing and as many after.
+fn loading_resting(
+    levels: &[f64],
+    rest: usize,
+    noise: &mut Noise,
     mut extra: impl FnMut(&mut Noise, usize) -> f64,
 ) -> Vec<LoadingSample> {
     let mut out = Vec::new();
     for &v in levels {
-        for i in (0..=100).chain((0..100).rev()) {
+        let still = std::iter::repeat_n(0, rest);
+        let pressing = (0..=100).chain((0..100).rev());
+        for i in still.clone().chain(pressing).chain(still) {
             let c = f64::from(i) / 100.0;
             let f = k_true(v) * c * 1e3;
             let n = out.len();
@@ -484,13 +497,16 @@ fn a_relaxing_play_is_learnt_and_taken_out_of_the_loading_fit() {
     };
     let levels = [250.0, 350.0, 450.0, 550.0, 650.0];
     // Each level inflated to just before its first sample: the upper
-    // branch, relaxing while the level is held.
-    let per_level = 201;
+    // branch, relaxing while the level is held, 0.5 s without load before
+    // the pressing and after (where the relaxation is told from a loop
+    // under load).
+    let rest = 25;
+    let per_level = 201 + 2 * rest;
     let relaxing = |_: &mut Noise, n: usize| {
         let t = (n % per_level) as f64 * LOADING_DT_S;
         0.3 * (-0.7 * t).exp()
     };
-    let loading = loading_with(&levels, &mut Noise(12), relaxing);
+    let loading = loading_resting(&levels, rest, &mut Noise(12), relaxing);
     let bias = |act: &Actuator<f64>| {
         levels
             .iter()

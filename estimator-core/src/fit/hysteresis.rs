@@ -8,12 +8,13 @@
 //! simplest whose held-out mean square is within one standard error of
 //! the best is chosen. A play's relaxation at rest is not in the sweeps
 //! (they do not rest on a branch): the loading levels, each reached by
-//! inflating or deflating to it and then held, set it ([`relaxation`]),
-//! and their fit of `a` takes the branch's offset out of their pressure.
+//! inflating or deflating to it and then held, set it from their samples
+//! without load ([`relaxation`]), and their fit of `a` takes the branch's
+//! offset out of their pressure.
 
 use heapless::Vec;
 
-use super::{BLOCK_S, InflationSample, LineFit, LoadingSample, MAX_LEVELS, SplineFit};
+use super::{InflationSample, LoadingSample, MAX_LEVELS, SplineFit};
 use crate::hysteresis::Hysteresis;
 
 /// A play's widths tried, as shares of the largest volume.
@@ -323,14 +324,21 @@ pub(super) fn loading_offset_kpa(
     model.offset_kpa(model.next(start, 0.0, t_s - first_s))
 }
 
-/// A play's relaxation at rest from the loading levels: the rate of
-/// [`RELAX_RATES`] whose branch offset, taken from each sample's pressure
-/// above `P_int` (`p_ext`), best lines the force up with it, level by level
-/// (least squares with intercept); a rate beyond 0 must earn its
-/// parameter (Akaike: `n ln(SSE/n)` lower by at least 2, `n` the levels'
-/// blocks of [`BLOCK_S`], not their samples: a viscoelastic loop under load
-/// leaves residuals that run together for seconds, and counted sample by
-/// sample they would buy a relaxation that is not there).
+/// Fewest samples without load a level needs to show its branch relax
+/// (its own intercept takes one).
+const MIN_UNLOADED: usize = 4;
+
+/// A play's relaxation at rest from the loading levels' samples without
+/// load (compression 0: before the tube's contact and after its release).
+/// There the pressure above `P_int` (`p_ext`) is the branch's offset and a
+/// level's constant alone; under load a play in the force (a viscoelastic
+/// loop, which never relaxes) imitates a relaxing branch, but without load
+/// it stands still. Each rate of [`RELAX_RATES`] fits each level's
+/// unloaded samples with an intercept of its own; the rate that fits all
+/// levels but one predicts the one left out. A rate beyond 0 must lower
+/// those held-out mean squares by more than one standard error (as the
+/// model itself is chosen), and is then the rate that fits every level.
+/// 0 with fewer than two levels that show enough samples without load.
 pub(super) fn relaxation(
     model: &Hysteresis<f64>,
     spans: &[Span],
@@ -338,45 +346,77 @@ pub(super) fn relaxation(
     level_of: impl Fn(&LoadingSample) -> Option<usize>,
     p_ext: impl Fn(&LoadingSample) -> f64,
 ) -> f64 {
-    let mut best = (f64::INFINITY, 0.0);
-    for (k, &relax_per_s) in RELAX_RATES.iter().enumerate() {
+    // Per rate and level, the squares about the level's mean; per level,
+    // its samples without load.
+    let mut sse = [[0.0; MAX_LEVELS]; RELAX_RATES.len()];
+    let mut count = [0usize; MAX_LEVELS];
+    for (row, &relax_per_s) in sse.iter_mut().zip(&RELAX_RATES) {
         let m = Hysteresis {
             relax_per_s,
             ..*model
         };
         let first = starts(&m, spans);
-        let mut fits = [LineFit::default(); MAX_LEVELS];
-        for s in loading {
+        // Per level: its first value (the sums are taken about it), count,
+        // sum and sum of squares.
+        let mut sums = [(None, 0usize, 0.0, 0.0); MAX_LEVELS];
+        for s in loading.iter().filter(|s| s.compression_mm <= 0.0) {
             let Some(g) = level_of(s) else { continue };
-            let (Some(fit), Some(&start), Some(span)) =
-                (fits.get_mut(g), first.get(g), spans.get(g))
+            let (Some(slot), Some(&start), Some(span)) =
+                (sums.get_mut(g), first.get(g), spans.get(g))
             else {
                 continue;
             };
-            fit.add(
-                p_ext(s) - loading_offset_kpa(&m, start, span.time_s[0], s.t_s),
-                s.force_mn,
-            );
+            let y = p_ext(s) - loading_offset_kpa(&m, start, span.time_s[0], s.t_s);
+            let d = y - *slot.0.get_or_insert(y);
+            *slot = (slot.0, slot.1 + 1, slot.2 + d, slot.3 + d * d);
         }
-        let (mut sse, mut n, mut blocks) = (0.0, 0.0, 0.0);
-        for (fit, span) in fits.iter().zip(spans) {
-            if let Some(line) = fit.line(0.0) {
-                let count = fit.count() as f64;
-                sse += line.residual_variance * (count - 2.0);
-                n += count;
-                blocks += ((span.time_s[1] - span.time_s[0]) / BLOCK_S).max(1.0);
+        for ((out, n), (_, len, sum, sum_sq)) in row.iter_mut().zip(&mut count).zip(sums) {
+            *n = len;
+            if len > 0 {
+                *out = (sum_sq - sum * sum / len as f64).max(0.0);
             }
         }
-        if !(n > 0.0 && sse > 0.0) {
-            return 0.0;
-        }
-        let penalty = if k == 0 { 0.0 } else { 2.0 };
-        let aic = blocks * libm::log(sse / n) + penalty;
-        if aic < best.0 {
-            best = (aic, relax_per_s);
-        }
     }
-    best.1
+    let shown = |g: &usize| count.get(*g).is_some_and(|&n| n >= MIN_UNLOADED);
+    let levels = spans.len().min(MAX_LEVELS);
+    // The rate (its index) that fits the shown levels but `left_out`.
+    let fitted = |left_out: Option<usize>| {
+        (0..RELAX_RATES.len())
+            .map(|k| {
+                let total: f64 = (0..levels)
+                    .filter(|g| shown(g) && Some(*g) != left_out)
+                    .filter_map(|g| sse.get(k).and_then(|row| row.get(g)))
+                    .sum();
+                (k, total)
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or(0, |(k, _)| k)
+    };
+    let (mut n, mut none, mut sum, mut sum_sq) = (0.0, 0.0, 0.0, 0.0);
+    for g in (0..levels).filter(shown) {
+        let k = fitted(Some(g));
+        let per = count.get(g).map_or(1.0, |&c| c as f64);
+        let square = |k: usize| {
+            sse.get(k)
+                .and_then(|row| row.get(g))
+                .map_or(0.0, |x| x / per)
+        };
+        let held = square(k);
+        n += 1.0;
+        none += square(0);
+        sum += held;
+        sum_sq += held * held;
+    }
+    if n < 2.0 {
+        return 0.0;
+    }
+    let mean = sum / n;
+    let se = libm::sqrt(((sum_sq / n - mean * mean) / (n - 1.0)).max(0.0));
+    if mean + se < none / n {
+        RELAX_RATES.get(fitted(None)).copied().unwrap_or(0.0)
+    } else {
+        0.0
+    }
 }
 
 #[cfg(test)]
@@ -444,5 +484,90 @@ mod tests {
         let none = chosen(&sweeps(None));
         assert_eq!(none.kind, Kind::None, "{none:?}");
         assert!(none.model.is_none());
+    }
+
+    /// Five loading levels at 100–500 µL as the rig records them, 100 Hz:
+    /// 0.5 s without load, the tube pressing 1 mm (300 mN) over 2 s and
+    /// back, 0.5 s without load. The pressure above `P_int` is the force
+    /// over `a` (30 mN/kPa), a level's constant, the truth's branch (the
+    /// membrane on its inflating branch at each level's first sample), a
+    /// play in the force of `force_play_kpa` over 100 mN (carried from
+    /// level to level, never relaxing) and a pseudo-random noise of
+    /// 0.1 kPa.
+    fn levels(
+        truth: &Hysteresis<f64>,
+        force_play_kpa: f64,
+    ) -> (heapless::Vec<LoadingSample, 2600>, heapless::Vec<Span, 5>) {
+        let (mut samples, mut spans) = (heapless::Vec::new(), heapless::Vec::new());
+        let (mut seed, mut play_kpa, mut last_mn, mut t_s) = (7u64, 0.0, 0.0, 0.0);
+        for g in 0..5 {
+            let volume_ul = 100.0 * (g + 1) as f64;
+            let first_s = t_s;
+            let compression = (0..50)
+                .map(|_| 0.0)
+                .chain((0..200).map(|k| k as f64 / 200.0))
+                .chain((0..=200).rev().map(|k| k as f64 / 200.0))
+                .chain((0..50).map(|_| 0.0));
+            for c in compression {
+                let force_mn = 300.0 * c;
+                play_kpa = (play_kpa + 2.0 * force_play_kpa * (force_mn - last_mn) / 100.0)
+                    .clamp(-force_play_kpa, force_play_kpa);
+                last_mn = force_mn;
+                let noise: f64 = (0..4)
+                    .map(|_| {
+                        seed = seed
+                            .wrapping_mul(6_364_136_223_846_793_005)
+                            .wrapping_add(1_442_695_040_888_963_407);
+                        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+                    })
+                    .sum();
+                let branch = truth.offset_kpa(truth.next(1.0, 0.0, t_s - first_s));
+                let _ = samples.push(LoadingSample {
+                    t_s,
+                    volume_ul,
+                    pressure_kpa: force_mn / 30.0
+                        + 0.05 * g as f64
+                        + branch
+                        + play_kpa
+                        + 0.17 * noise,
+                    force_mn,
+                    compression_mm: c,
+                });
+                t_s += 0.01;
+            }
+            let _ = spans.push(Span {
+                volume_ul,
+                time_s: [first_s, t_s - 0.01],
+            });
+        }
+        (samples, spans)
+    }
+
+    fn relax_found(truth: &Hysteresis<f64>, force_play_kpa: f64) -> f64 {
+        let (samples, spans) = levels(truth, force_play_kpa);
+        let model = Hysteresis {
+            relax_per_s: 0.0,
+            ..*truth
+        };
+        let level_of = |s: &LoadingSample| Some((s.volume_ul / 100.0) as usize - 1);
+        relaxation(&model, &spans, &samples, level_of, |s| s.pressure_kpa)
+    }
+
+    #[test]
+    fn a_relaxation_is_found_where_the_load_is_off_not_in_a_loop_under_load() {
+        let play = |relax_per_s| Hysteresis {
+            amplitude_kpa: 0.3,
+            width_ul: 40.0,
+            relax_per_s,
+            rate_ul_s: 0.0,
+        };
+        // A play in the force lowers the pressure while the force falls,
+        // after it rose: under load, as a branch relaxing would.
+        assert_eq!(relax_found(&play(0.0), 0.3), 0.0, "a force play");
+        let relaxing = relax_found(&play(0.707), 0.0);
+        assert!((0.5..=1.0).contains(&relaxing), "{relaxing}");
+        let both = relax_found(&play(0.707), 0.3);
+        assert!((0.5..=1.0).contains(&both), "{both}");
+        assert_eq!(relax_found(&play(0.0), 0.0), 0.0, "a lingering branch");
     }
 }
