@@ -439,7 +439,10 @@ fn invalid_calibrations(sample: &Calibration<f64>) -> Vec<(&'static str, Calibra
         c
     };
     vec![
-        ("version 2", with(&|c| c.version = CALIBRATION_VERSION + 1)),
+        (
+            "a later version",
+            with(&|c| c.version = CALIBRATION_VERSION + 1),
+        ),
         ("no actuators", with(&|c| c.actuators.clear())),
         (
             "sensor range reversed",

@@ -38,9 +38,9 @@
 //! rate_ul_s = 0.0
 //! ```
 //!
-//! The hysteresis model is the file's, not the device blob's (postcard of
-//! [`Calibration`], which skips it: the step does not use it yet); the
-//! `id` covers it where there is one.
+//! The device's blob is the postcard of [`Calibration`] (version
+//! [`CALIBRATION_VERSION`]), the hysteresis models in it; the `id` is a
+//! CRC of that blob with `id` 0 ([`assign_id`]).
 
 pub use estimator_core;
 use estimator_core::{
@@ -80,17 +80,7 @@ struct FileOut<'a> {
     format: &'a str,
     id: u32,
     sensor_range_kpa: [f64; 2],
-    actuator: Vec<ActuatorOut<'a>>,
-}
-
-/// An actuator as the file holds it: its hysteresis model (which the
-/// device's blob does not carry) as an optional table.
-#[derive(Serialize)]
-struct ActuatorOut<'a> {
-    #[serde(flatten)]
-    actuator: &'a Actuator<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    hysteresis: Option<Hysteresis<f64>>,
+    actuator: &'a [Actuator<f64>],
 }
 
 /// The actuators' hysteresis models, read beside the rest of the file.
@@ -114,21 +104,12 @@ struct FileIn {
     actuator: Vec<toml::Spanned<Actuator<f64>>>,
 }
 
-/// Gives `calibration` its id: a CRC-32 of its content, so that two
-/// different calibrations are told apart on the device and in logs.
+/// Gives `calibration` its id: a CRC-32 of its content (its blob with `id`
+/// 0, the hysteresis models in it), so that two different calibrations
+/// are told apart on the device and in logs.
 pub fn assign_id(calibration: &mut Calibration<f64>) {
     calibration.id = 0;
-    let mut bytes = postcard::to_stdvec(&*calibration).unwrap_or_default();
-    // The hysteresis models too, where there are any (none: the id of a
-    // file from before them).
-    let models: Vec<Option<Hysteresis<f64>>> = calibration
-        .actuators
-        .iter()
-        .map(|a| a.hysteresis.model())
-        .collect();
-    if models.iter().any(Option::is_some) {
-        bytes.extend(postcard::to_stdvec(&models).unwrap_or_default());
-    }
+    let bytes = postcard::to_stdvec(&*calibration).unwrap_or_default();
     calibration.id = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC).checksum(&bytes);
 }
 
@@ -138,14 +119,7 @@ pub fn to_toml(calibration: &Calibration<f64>) -> Result<String, toml::ser::Erro
         format: FORMAT,
         id: calibration.id,
         sensor_range_kpa: calibration.sensor_range_kpa,
-        actuator: calibration
-            .actuators
-            .iter()
-            .map(|actuator| ActuatorOut {
-                actuator,
-                hysteresis: actuator.hysteresis.model(),
-            })
-            .collect(),
+        actuator: &calibration.actuators,
     })
 }
 
@@ -255,6 +229,10 @@ mod tests {
                 .iter()
                 .all(|a| a.hysteresis.model().is_none())
         );
+        // Written back, it has no hysteresis tables, as before them (the
+        // last one's blank line before it gone too).
+        let written = to_toml(old.calibration()).unwrap();
+        assert_eq!(written, format!("{}\n", without.trim_end()));
         // The id covers the models: without them it is another.
         let mut a = calibration.clone();
         let mut b = old.calibration().clone();

@@ -14,11 +14,14 @@ use crate::{
     curve::{Curve, CurveError},
     error_model::{self, ErrorLevel, ErrorModelError, MAX_ERROR_LEVELS},
     geometry::{Geometry, GeometryError},
-    hysteresis::Hysteresis,
+    hysteresis::{self, Hysteresis},
 };
 
-/// The version of the calibration model this code reads and writes.
-pub const CALIBRATION_VERSION: u16 = 1;
+/// The version of the calibration model this code reads and writes, the
+/// first field of the device's blob: 2 since the blob carries each
+/// actuator's hysteresis model (version 1's does not, and decodes to its
+/// version alone, which validation refuses).
+pub const CALIBRATION_VERSION: u16 = 2;
 
 /// The MPRLS0025PA's range, 0–25 psi absolute, in kPa.
 pub const MPRLS0025PA_RANGE_KPA: [f64; 2] = [0.0, 172.369];
@@ -53,10 +56,10 @@ pub struct Actuator<T: Real> {
     /// How `P_int` departs from its mid-curve by the branch the membrane
     /// is on; none (all zero) where the sweeps showed none beyond their
     /// noise, or in a calibration written before hysteresis models. The
-    /// calibration file holds it (`calibration-file`); the device's blob
-    /// does not, for the step does not use it yet (carried, its decoder
-    /// alone moved the M7 step's count by 300 to 750 instructions).
-    #[serde(skip)]
+    /// device's blob always carries it (its step and the host's must see
+    /// the same model); a file's `[actuator.hysteresis]` only where there
+    /// is one.
+    #[serde(default, serialize_with = "hysteresis::serialize_for_format")]
     pub hysteresis: Hysteresis<T>,
 }
 
@@ -313,8 +316,9 @@ impl<T: Real> Calibration<T> {
     /// device's) into `place`, one actuator at a time, so that the stack
     /// holds one actuator rather than whole calibrations as the derived
     /// `Deserialize` moves them (a device's stack is small). The derive's
-    /// fields in its order. On an error `place` is left partly written:
-    /// decode again before use.
+    /// fields in its order; of another [`CALIBRATION_VERSION`], the version
+    /// alone (validation refuses it). On an error `place` is left partly
+    /// written: decode again before use.
     pub fn deserialize_into<'de, D: Deserializer<'de>>(
         deserializer: D,
         place: &mut Self,
@@ -367,9 +371,14 @@ impl<'de, T: Real> Visitor<'de> for InPlace<'_, T> {
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
         let short = |i| de::Error::invalid_length(i, &"4 calibration fields");
         self.0.version = seq.next_element()?.ok_or_else(|| short(0))?;
+        self.0.actuators.clear();
+        // Another version's fields are not this one's: read as these, they
+        // could be anything. Its version alone says why it is refused.
+        if self.0.version != CALIBRATION_VERSION {
+            return Ok(());
+        }
         self.0.id = seq.next_element()?.ok_or_else(|| short(1))?;
         self.0.sensor_range_kpa = seq.next_element()?.ok_or_else(|| short(2))?;
-        self.0.actuators.clear();
         seq.next_element_seed(Actuators(&mut self.0.actuators))?
             .ok_or_else(|| short(3))
     }

@@ -9,7 +9,7 @@
 //! branch is `tanh(dV/dt / rate_ul_s)`: only while the volume moves. The
 //! offset is `amplitude_kpa · s` either way.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Serialize, Serializer};
 
 use crate::Real;
 
@@ -96,6 +96,21 @@ impl<T: Real> Hysteresis<T> {
             relax_per_s: c(self.relax_per_s),
             rate_ul_s: c(self.rate_ul_s),
         }
+    }
+}
+
+/// `h` as [`crate::Actuator`] writes it: to a binary format (the device's
+/// postcard blob, positional) always; to a human-readable one (the TOML
+/// file) only where it is a model, so that a file without one has no
+/// table, as files from before hysteresis models.
+pub fn serialize_for_format<T: Real, S: Serializer>(
+    h: &Hysteresis<T>,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
+    if serializer.is_human_readable() {
+        h.model().serialize(serializer)
+    } else {
+        h.serialize(serializer)
     }
 }
 

@@ -14,8 +14,8 @@ use core::{fmt::Write as _, task::Poll};
 use embedded_hal::{digital::OutputPin, i2c::I2c};
 use embedded_io::{Read, ReadReady, Write, WriteReady};
 use estimator_core::{
-    AlarmLatch, Calibration, Estimate, Estimator, Filter, History, MAX_ACTUATORS, Reading,
-    Settings, Status, zeroing::AmbientZeroing,
+    AlarmLatch, Calibration, CalibrationError, Estimate, Estimator, Filter, History, MAX_ACTUATORS,
+    Reading, Settings, Status, calibration::CALIBRATION_VERSION, zeroing::AmbientZeroing,
 };
 use protocol::{
     CalibrationSource, DeviceMessage, DeviceState, EstimateFrame, Hello, HostMessage, LogLevel,
@@ -204,6 +204,13 @@ pub fn load_calibration(
     let mut deserializer = postcard::Deserializer::from_bytes(blob);
     Calibration::deserialize_into(&mut deserializer, staging)
         .map_err(|_| CalibrationRefusal::Decode)?;
+    // Another version decodes to its version alone: refused for that, not
+    // for its (unread) actuators.
+    if staging.version != CALIBRATION_VERSION {
+        return Err(CalibrationRefusal::Invalid(CalibrationError::Version(
+            staging.version,
+        )));
+    }
     if staging.actuators.len() != n {
         return Err(CalibrationRefusal::ActuatorCount {
             found: staging.actuators.len(),

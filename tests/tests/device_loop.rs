@@ -2,7 +2,8 @@
 //! simulated sensors, mux and pump controller (issue 3).
 
 use estimator_core::{
-    Calibration, Estimator, History, Reading, Settings, Status, zeroing::AmbientZeroing,
+    Calibration, CalibrationError, Estimator, History, Reading, Settings, Status,
+    calibration::CALIBRATION_VERSION, zeroing::AmbientZeroing,
 };
 use firmware::Cycle;
 use protocol::{CalibrationSource, DeviceState, status::Fault};
@@ -532,16 +533,20 @@ fn calibration_upload_and_settings() {
 #[test]
 fn the_in_place_decode_agrees_with_postcard_and_refuses_every_truncation() {
     use firmware::device::{CalibrationRefusal, load_calibration};
-    let mut device = calibration().cast::<f32>();
-    // The blob does not carry the hysteresis models.
-    for a in &mut device.actuators {
-        a.hysteresis = Default::default();
-    }
+    let device = calibration().cast::<f32>();
+    // The blob carries the hysteresis models: the device's step sees the host's.
+    assert!(
+        device
+            .actuators
+            .iter()
+            .all(|a| a.hysteresis.model().is_some())
+    );
     let blob = postcard::to_stdvec(&device).unwrap();
     let (mut staging, mut slot) = (Calibration::empty([f32::NAN; 2]), None);
     load_calibration(&blob, 6, &mut staging, &mut slot).unwrap();
     let derived: Calibration<f32> = postcard::from_bytes(&blob).unwrap();
     assert_eq!(slot.as_ref().unwrap().calibration(), &derived);
+    assert_eq!(&derived, &device);
 
     // A second one swaps in, with its own ambient pressures.
     let mut other = device.clone();
@@ -568,6 +573,21 @@ fn the_in_place_decode_agrees_with_postcard_and_refuses_every_truncation() {
         );
         assert_eq!(slot.as_ref().unwrap().calibration(), &other);
     }
+    // A blob of another version is refused for its version, whatever follows.
+    let mut older = other.clone();
+    older.version = CALIBRATION_VERSION - 1;
+    assert_eq!(
+        load_calibration(
+            &postcard::to_stdvec(&older).unwrap(),
+            6,
+            &mut staging,
+            &mut slot
+        ),
+        Err(CalibrationRefusal::Invalid(CalibrationError::Version(
+            CALIBRATION_VERSION - 1
+        )))
+    );
+    assert_eq!(slot.as_ref().unwrap().calibration(), &other);
     assert_eq!(
         load_calibration(&blob, 5, &mut staging, &mut slot),
         Err(CalibrationRefusal::ActuatorCount {

@@ -447,14 +447,14 @@ fn a_device_restart_is_warned_and_the_calibration_uploaded_again() {
         "{said}"
     );
     assert_eq!(
-        count("WARNING: the calibration in use changed from 12345678 to 2578a2bf"),
+        count("WARNING: the calibration in use changed from 12345678 to 822a1d3e"),
         1,
         "{said}"
     );
     let summary = said.lines().rfind(|l| l.starts_with("monitor: ")).unwrap();
     assert!(summary.contains("1 device restarts"), "{summary}");
     assert!(
-        summary.contains("calibration changed from 12345678 to 2578a2bf"),
+        summary.contains("calibration changed from 12345678 to 822a1d3e"),
         "{summary}"
     );
     // The log shows the restart: seq starts again from 0, and device time
@@ -573,7 +573,7 @@ fn the_recording_is_a_ros2_bag_that_agrees_with_the_log() {
         "{diagnostics}"
     );
     let last = &diagnostics["last"];
-    assert_eq!(last["calibration_id"], "2578a2bf");
+    assert_eq!(last["calibration_id"], "822a1d3e");
     assert_eq!(last["calibration_source"], "compiled_in");
     assert_eq!(last["reset_cause"], "watchdog", "the restart's cause");
     assert_eq!(last["lever_mm"], "12.5");

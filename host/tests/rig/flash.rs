@@ -245,7 +245,7 @@ fn a_calibration_and_settings_are_handed_to_the_build_and_output_loads_nothing()
     assert_eq!(std::fs::read_to_string(&hex).unwrap(), ":00000001FF\n");
     assert!(!bench.args_file().exists(), "--output loads nothing");
     let said = stderr(&out);
-    assert!(said.contains("calibration id 2578a2bf"), "{said}");
+    assert!(said.contains("calibration id 822a1d3e"), "{said}");
     assert!(said.contains("nothing loaded"), "{said}");
 }
 

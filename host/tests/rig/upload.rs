@@ -35,17 +35,14 @@ fn the_device_gets_the_calibration_in_single_precision() {
     });
     let received: Calibration<f32> = postcard::from_bytes(&blob).expect("blob decodes");
     let file = otosense::calibration_file::read(&sample_calibration()).expect("sample reads");
-    // All but the hysteresis models, which the device's blob does not carry.
-    let mut expected = file.calibration().cast::<f32>();
+    // The hysteresis models too: the device's step sees the host's.
+    let expected = file.calibration().cast::<f32>();
     assert!(
         expected
             .actuators
             .iter()
             .all(|a| a.hysteresis.model().is_some())
     );
-    for a in &mut expected.actuators {
-        a.hysteresis = Default::default();
-    }
     assert_eq!(received, expected);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let line = format!(
