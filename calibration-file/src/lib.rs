@@ -45,7 +45,7 @@
 pub use estimator_core;
 use estimator_core::{
     Actuator, Calibration, CalibrationError, Estimator, MAX_ACTUATORS,
-    calibration::CALIBRATION_VERSION, geometry::GeometryError, hysteresis::Hysteresis,
+    calibration::CALIBRATION_VERSION, geometry::GeometryError,
 };
 use serde::{Deserialize, Serialize};
 
@@ -81,18 +81,6 @@ struct FileOut<'a> {
     id: u32,
     sensor_range_kpa: [f64; 2],
     actuator: &'a [Actuator<f64>],
-}
-
-/// The actuators' hysteresis models, read beside the rest of the file.
-#[derive(Deserialize)]
-struct Hystereses {
-    actuator: Vec<ActuatorHysteresis>,
-}
-
-#[derive(Deserialize)]
-struct ActuatorHysteresis {
-    #[serde(default)]
-    hysteresis: Option<Hysteresis<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -153,9 +141,6 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         ));
     }
     let spans: Vec<usize> = file.actuator.iter().map(|a| a.span().start).collect();
-    let models = toml::from_str::<Hystereses>(text)
-        .map_err(invalid)?
-        .actuator;
     let calibration = Calibration {
         version: CALIBRATION_VERSION,
         id: file.id,
@@ -163,16 +148,7 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         actuators: file
             .actuator
             .into_iter()
-            .zip(
-                models
-                    .iter()
-                    .map(|m| m.hysteresis)
-                    .chain(std::iter::repeat(None)),
-            )
-            .map(|(a, h)| Actuator {
-                hysteresis: h.unwrap_or_default(),
-                ..a.into_inner()
-            })
+            .map(toml::Spanned::into_inner)
             .collect(),
     };
     Estimator::new(calibration).map_err(|e| {
@@ -245,10 +221,14 @@ mod tests {
     fn a_malformed_or_invalid_hysteresis_is_refused_at_its_place() {
         let bad = SAMPLE.replacen("amplitude_kpa = ", "amplitude_kpa = \"x\" # ", 1);
         let e = parse(&bad).unwrap_err();
-        assert!(
-            e.line.is_some() && e.message.contains("not a valid calibration"),
-            "{e}"
-        );
+        // One line, at the malformed value, in the one parse of the file.
+        let line = SAMPLE
+            .lines()
+            .position(|l| l.starts_with("amplitude_kpa = "))
+            .map(|i| i as u64 + 1);
+        assert_eq!(e.line, line, "{e}");
+        assert!(e.message.contains("not a valid calibration"), "{e}");
+        assert!(!e.to_string().contains('\n'), "{e}");
         let mixed = SAMPLE.replacen("width_ul = 0.0", "width_ul = 10.0", 1);
         let e = parse(&mixed).unwrap_err();
         assert!(e.message.contains("hysteresis"), "{e}");
