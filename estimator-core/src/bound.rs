@@ -45,6 +45,7 @@ pub const TIP_BOUND_Z: f64 = 1.644_853_626_951_472_2;
 /// declared in contact just above the threshold may also be a free
 /// membrane reading noise; the threshold (the noise floor) makes that
 /// rare, and no term is added for it.
+#[inline]
 pub fn force_variance<T: Real>(contact: bool, f_raw_mn: T, raw_variance: T) -> T {
     if contact {
         return raw_variance;
@@ -164,6 +165,7 @@ pub fn spread<T: Real>(
 
 /// The tip's bounds for the tip vector `t` with covariance `[xx, xy, yy]`
 /// (see [`TipSpread::bound`]).
+#[inline]
 pub fn tip_spread<T: Real>(t: [T; 2], cov: [T; 3]) -> TipSpread<T> {
     let [along, across] = tip_deviations(t, cov);
     TipSpread {
@@ -187,6 +189,7 @@ impl<T: Real> TipSpread<T> {
     /// error moves `|t|` one-for-one; across it, it lengthens `|t|` to
     /// `√(|t|² + e⊥²)` on average, which also gives the right spread near
     /// `t = 0`, where `|t|` cannot go below zero.
+    #[inline]
     pub fn bound(&self, z: T) -> T {
         self.base_mm + z * self.along_mm
     }
@@ -194,6 +197,7 @@ impl<T: Real> TipSpread<T> {
 
 /// Variances along and across the tip vector `t` whose covariance is
 /// `[xx, xy, yy]`: `[σ∥², σ⊥²]` (the major and minor axes when `t = 0`).
+#[inline]
 pub fn tip_deviations<T: Real>(t: [T; 2], [xx, xy, yy]: [T; 3]) -> [T; 2] {
     let r2 = t[0] * t[0] + t[1] * t[1];
     let trace = xx + yy;

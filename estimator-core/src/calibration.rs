@@ -227,6 +227,7 @@ impl<T: Real> Actuator<T> {
     /// Eq. 4: what the lumen adds to the pressure of a free membrane,
     /// `P_ext = P − ambient − P_int(V)` (kPa), at volume `volume_ul` and
     /// absolute pressure `pressure_kpa`.
+    #[inline]
     pub fn external_pressure_kpa(&self, ambient_kpa: T, volume_ul: T, pressure_kpa: T) -> T {
         pressure_kpa - ambient_kpa - self.p_int_gauge_kpa.eval(volume_ul)
     }

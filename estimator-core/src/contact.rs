@@ -82,6 +82,7 @@ impl ContactState {
     }
 
     /// Each actuator's slot, for the step.
+    #[inline]
     pub(crate) fn slots(&mut self) -> &mut [u8; MAX_ACTUATORS] {
         &mut self.since
     }

@@ -71,6 +71,7 @@ impl<T: Real> Curve<T> {
     ///
     /// A linear scan: curves have at most 17 knots, and walking the three
     /// lists together needs no bounds checks (this is the step's hot path).
+    #[inline]
     pub fn eval(&self, x: T) -> T {
         let mut knots = self.knots.iter().zip(self.values.iter().zip(&self.slopes));
         let Some((&xa, (&ya, &ma))) = knots.next() else {
@@ -163,6 +164,7 @@ impl<T: Real> Curve<T> {
 }
 
 /// Cubic Hermite interpolation on `[xa, xb]`.
+#[inline]
 fn hermite<T: Real>(xa: T, xb: T, ya: T, yb: T, ma: T, mb: T, x: T) -> T {
     let h = xb - xa;
     let t = (x - xa) / h;

@@ -172,6 +172,7 @@ pub struct NoiseParts<T: Real> {
 
 impl<T: Real> Estimate<T> {
     /// Nothing known: every value NaN, no contact, the alarm raised.
+    #[inline]
     pub fn unknown(status: Status) -> Self {
         let nan = T::nan();
         Self {
@@ -194,6 +195,7 @@ impl<T: Real> Estimate<T> {
 
 impl<T: Real> Wrench<T> {
     /// From `[fx mN, fy mN, tx N·mm, ty N·mm]`.
+    #[inline]
     pub fn of([fx_mn, fy_mn, tx_nmm, ty_nmm]: [T; 4]) -> Self {
         Self {
             fx_mn,
@@ -206,6 +208,7 @@ impl<T: Real> Wrench<T> {
 
 impl<T: Real> Deflection<T> {
     /// From `[dx mm, dy mm, thx rad, thy rad]`.
+    #[inline]
     pub fn of([dx_mm, dy_mm, thx_rad, thy_rad]: [T; 4]) -> Self {
         Self {
             dx_mm,
@@ -282,6 +285,7 @@ impl<T: Real> Estimator<T> {
     }
 
     /// Number of actuators.
+    #[inline]
     pub fn len(&self) -> usize {
         self.geometry.len()
     }
@@ -675,12 +679,14 @@ struct End<'a, T: Real> {
 
 impl<'a, T: Real> End<'a, T> {
     /// The end of a solution of [`Estimator::solve`], where it lies.
+    #[inline]
     fn of((ldlt, u): &'a (Ldlt4<T>, Vector4<T>), in_k: u8) -> Option<Self> {
         Some(Self { ldlt, u, in_k })
     }
 }
 
 /// The wider of two bounds; NaN (unknown) wins.
+#[inline]
 fn wider<T: Real>(a: T, b: T) -> T {
     if a > b {
         a
@@ -693,6 +699,7 @@ fn wider<T: Real>(a: T, b: T) -> T {
 
 /// Eq. 4 and the force transmission: `P_ext` ([`Actuator::external_pressure_kpa`])
 /// and `a(V)`, whose product is the force before the contact rule.
+#[inline]
 fn external_pressure<T: Real>(a: &Actuator<T>, ambient: T, v: T, p: T) -> (T, T) {
     let p_ext = a.external_pressure_kpa(ambient, v, p);
     (p_ext, a.transmission_mn_per_kpa.eval(v))
@@ -700,11 +707,13 @@ fn external_pressure<T: Real>(a: &Actuator<T>, ambient: T, v: T, p: T) -> (T, T)
 
 /// Where the needle tip is moved to at the target, a lever `L` beyond the
 /// centre, small-angle: `(dx + L·θy, dy − L·θx)` (mm, in the x-y plane).
+#[inline]
 pub fn tip_vector_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> [T; 2] {
     [u[0] + lever_mm * u[3], u[1] - lever_mm * u[2]]
 }
 
 /// Needle-tip deflection at the target: the length of [`tip_vector_mm`].
+#[inline]
 pub fn tip_mm<T: Real>(u: &Vector4<T>, lever_mm: T) -> T {
     let [x, y] = tip_vector_mm(u, lever_mm);
     (x * x + y * y).root()

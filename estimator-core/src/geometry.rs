@@ -57,6 +57,7 @@ impl<T: Real> Geometry<T> {
     }
 
     /// Number of actuators.
+    #[inline]
     pub fn len(&self) -> usize {
         self.rows.len()
     }
@@ -72,11 +73,13 @@ impl<T: Real> Geometry<T> {
     }
 
     /// The rows of `Hᵀ`.
+    #[inline]
     pub fn rows(&self) -> &[Vector4<T>] {
         &self.rows
     }
 
     /// `w = H f` (eq. 5): forces in mN give `[fx mN, fy mN, tx mN·mm, ty mN·mm]`.
+    #[inline]
     pub fn wrench(&self, forces: &[T]) -> Vector4<T> {
         self.rows
             .iter()

@@ -47,6 +47,7 @@ impl<T: Real> Ldlt4<T> {
     }
 
     /// Solves `A x = b`.
+    #[inline]
     pub fn solve(&self, b: &Vector4<T>) -> Vector4<T> {
         let mut x = *b;
         for i in 0..4 {

@@ -7,6 +7,11 @@
 //! the very same code. The equations are fixed by docs/interfaces.md "The estimator"; every
 //! one of them lives here once.
 //!
+//! The step's small helpers are `#[inline]`: every codegen unit that uses
+//! one then has its own copy, so whether the step inlines it does not
+//! depend on which unit rustc's partition puts it in (an unrelated field
+//! in `Actuator` once moved one out and cost the M7 step 313 instructions).
+//!
 //! - [`geometry`]: the actuation matrix `H` from each actuator's angle and offset.
 //! - [`curve`]: the functions of volume the calibration is made of.
 //! - [`calibration`]: the per-actuator model and its validation.

@@ -89,6 +89,7 @@ impl<T: Real> Default for Preload<T> {
 impl<T: Real> Preload<T> {
     /// Takes the next reading: forgets everything if a volume moved
     /// (`moving` non-zero) and the samples older than [`PRELOAD_ROWS`].
+    #[inline]
     pub fn tick(&mut self, moving: u8) {
         self.now = self.now.wrapping_add(1);
         if moving != 0 {
@@ -105,6 +106,7 @@ impl<T: Real> Preload<T> {
     }
 
     /// Adds this reading's sample (see [`sample`]).
+    #[inline]
     pub fn learn(&mut self, sample: Sample<T>) {
         let slot = usize::from(self.head) & MASK;
         if let (Some(s), Some(at)) = (self.samples.get_mut(slot), self.at.get_mut(slot)) {

@@ -22,15 +22,19 @@ pub trait Real: RealField + Copy + Default + Serialize + DeserializeOwned + 'sta
 }
 
 impl Real for f32 {
+    #[inline]
     fn of(x: f64) -> Self {
         x as f32
     }
+    #[inline]
     fn to_f64(self) -> f64 {
         f64::from(self)
     }
+    #[inline]
     fn nan() -> Self {
         f32::NAN
     }
+    #[inline]
     fn root(self) -> Self {
         sqrt_f32(self)
     }
@@ -38,6 +42,7 @@ impl Real for f32 {
 
 /// `VSQRT.F32`: every hard-float ARM target has an FPU that has it.
 #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[inline]
 fn sqrt_f32(x: f32) -> f32 {
     let root: f32;
     // SAFETY: one FPU instruction from one register to another; it touches
@@ -54,20 +59,25 @@ fn sqrt_f32(x: f32) -> f32 {
 }
 
 #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+#[inline]
 fn sqrt_f32(x: f32) -> f32 {
     libm::sqrtf(x)
 }
 
 impl Real for f64 {
+    #[inline]
     fn of(x: f64) -> Self {
         x
     }
+    #[inline]
     fn to_f64(self) -> f64 {
         self
     }
+    #[inline]
     fn nan() -> Self {
         f64::NAN
     }
+    #[inline]
     fn root(self) -> Self {
         libm::sqrt(self)
     }
