@@ -59,7 +59,11 @@ pub struct Actuator<T: Real> {
     /// device's blob always carries it (its step and the host's must see
     /// the same model); a file's `[actuator.hysteresis]` only where there
     /// is one.
-    #[serde(default, serialize_with = "hysteresis::serialize_for_format")]
+    #[serde(
+        default,
+        serialize_with = "hysteresis::serialize_for_format",
+        deserialize_with = "hysteresis::deserialize_for_format"
+    )]
     pub hysteresis: Hysteresis<T>,
 }
 

@@ -9,7 +9,7 @@
 //! branch is `tanh(dV/dt / rate_ul_s)`: only while the volume moves. The
 //! offset is `amplitude_kpa · s` either way.
 
-use serde::{Deserialize, Serialize, Serializer};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::Real;
 
@@ -111,6 +111,18 @@ pub fn serialize_for_format<T: Real, S: Serializer>(
         h.model().serialize(serializer)
     } else {
         h.serialize(serializer)
+    }
+}
+
+/// Reads what [`serialize_for_format`] writes: a human-readable format's
+/// absent (none) or present model, a binary one's four numbers.
+pub fn deserialize_for_format<'de, T: Real, D: Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Hysteresis<T>, D::Error> {
+    if deserializer.is_human_readable() {
+        Ok(Option::<Hysteresis<T>>::deserialize(deserializer)?.unwrap_or_default())
+    } else {
+        Hysteresis::deserialize(deserializer)
     }
 }
 
