@@ -38,14 +38,14 @@
 //! rate_ul_s = 0.0
 //! ```
 //!
-//! The hysteresis model is the file's, not the device blob's (postcard of
-//! [`Calibration`], which skips it: the step does not use it yet); the
-//! `id` covers it where there is one.
+//! The device's blob is the postcard of [`Calibration`] (version
+//! [`CALIBRATION_VERSION`]), the hysteresis models in it; the `id` is a
+//! CRC of that blob with `id` 0 ([`assign_id`]).
 
 pub use estimator_core;
 use estimator_core::{
     Actuator, Calibration, CalibrationError, Estimator, MAX_ACTUATORS,
-    calibration::CALIBRATION_VERSION, geometry::GeometryError, hysteresis::Hysteresis,
+    calibration::CALIBRATION_VERSION, geometry::GeometryError,
 };
 use serde::{Deserialize, Serialize};
 
@@ -80,29 +80,7 @@ struct FileOut<'a> {
     format: &'a str,
     id: u32,
     sensor_range_kpa: [f64; 2],
-    actuator: Vec<ActuatorOut<'a>>,
-}
-
-/// An actuator as the file holds it: its hysteresis model (which the
-/// device's blob does not carry) as an optional table.
-#[derive(Serialize)]
-struct ActuatorOut<'a> {
-    #[serde(flatten)]
-    actuator: &'a Actuator<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    hysteresis: Option<Hysteresis<f64>>,
-}
-
-/// The actuators' hysteresis models, read beside the rest of the file.
-#[derive(Deserialize)]
-struct Hystereses {
-    actuator: Vec<ActuatorHysteresis>,
-}
-
-#[derive(Deserialize)]
-struct ActuatorHysteresis {
-    #[serde(default)]
-    hysteresis: Option<Hysteresis<f64>>,
+    actuator: &'a [Actuator<f64>],
 }
 
 #[derive(Deserialize)]
@@ -114,21 +92,12 @@ struct FileIn {
     actuator: Vec<toml::Spanned<Actuator<f64>>>,
 }
 
-/// Gives `calibration` its id: a CRC-32 of its content, so that two
-/// different calibrations are told apart on the device and in logs.
+/// Gives `calibration` its id: a CRC-32 of its content (its blob with `id`
+/// 0, the hysteresis models in it), so that two different calibrations
+/// are told apart on the device and in logs.
 pub fn assign_id(calibration: &mut Calibration<f64>) {
     calibration.id = 0;
-    let mut bytes = postcard::to_stdvec(&*calibration).unwrap_or_default();
-    // The hysteresis models too, where there are any (none: the id of a
-    // file from before them).
-    let models: Vec<Option<Hysteresis<f64>>> = calibration
-        .actuators
-        .iter()
-        .map(|a| a.hysteresis.model())
-        .collect();
-    if models.iter().any(Option::is_some) {
-        bytes.extend(postcard::to_stdvec(&models).unwrap_or_default());
-    }
+    let bytes = postcard::to_stdvec(&*calibration).unwrap_or_default();
     calibration.id = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC).checksum(&bytes);
 }
 
@@ -138,14 +107,7 @@ pub fn to_toml(calibration: &Calibration<f64>) -> Result<String, toml::ser::Erro
         format: FORMAT,
         id: calibration.id,
         sensor_range_kpa: calibration.sensor_range_kpa,
-        actuator: calibration
-            .actuators
-            .iter()
-            .map(|actuator| ActuatorOut {
-                actuator,
-                hysteresis: actuator.hysteresis.model(),
-            })
-            .collect(),
+        actuator: &calibration.actuators,
     })
 }
 
@@ -179,9 +141,6 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         ));
     }
     let spans: Vec<usize> = file.actuator.iter().map(|a| a.span().start).collect();
-    let models = toml::from_str::<Hystereses>(text)
-        .map_err(invalid)?
-        .actuator;
     let calibration = Calibration {
         version: CALIBRATION_VERSION,
         id: file.id,
@@ -189,16 +148,7 @@ pub fn parse(text: &str) -> Result<Estimator<f64>, ParseError> {
         actuators: file
             .actuator
             .into_iter()
-            .zip(
-                models
-                    .iter()
-                    .map(|m| m.hysteresis)
-                    .chain(std::iter::repeat(None)),
-            )
-            .map(|(a, h)| Actuator {
-                hysteresis: h.unwrap_or_default(),
-                ..a.into_inner()
-            })
+            .map(toml::Spanned::into_inner)
             .collect(),
     };
     Estimator::new(calibration).map_err(|e| {
@@ -255,6 +205,10 @@ mod tests {
                 .iter()
                 .all(|a| a.hysteresis.model().is_none())
         );
+        // Written back, it has no hysteresis tables, as before them (the
+        // last one's blank line before it gone too).
+        let written = to_toml(old.calibration()).unwrap();
+        assert_eq!(written, format!("{}\n", without.trim_end()));
         // The id covers the models: without them it is another.
         let mut a = calibration.clone();
         let mut b = old.calibration().clone();
@@ -267,10 +221,14 @@ mod tests {
     fn a_malformed_or_invalid_hysteresis_is_refused_at_its_place() {
         let bad = SAMPLE.replacen("amplitude_kpa = ", "amplitude_kpa = \"x\" # ", 1);
         let e = parse(&bad).unwrap_err();
-        assert!(
-            e.line.is_some() && e.message.contains("not a valid calibration"),
-            "{e}"
-        );
+        // One line, at the malformed value, in the one parse of the file.
+        let line = SAMPLE
+            .lines()
+            .position(|l| l.starts_with("amplitude_kpa = "))
+            .map(|i| i as u64 + 1);
+        assert_eq!(e.line, line, "{e}");
+        assert!(e.message.contains("not a valid calibration"), "{e}");
+        assert!(!e.to_string().contains('\n'), "{e}");
         let mixed = SAMPLE.replacen("width_ul = 0.0", "width_ul = 10.0", 1);
         let e = parse(&mixed).unwrap_err();
         assert!(e.message.contains("hysteresis"), "{e}");

@@ -9,7 +9,7 @@
 //! branch is `tanh(dV/dt / rate_ul_s)`: only while the volume moves. The
 //! offset is `amplitude_kpa · s` either way.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::Real;
 
@@ -96,6 +96,33 @@ impl<T: Real> Hysteresis<T> {
             relax_per_s: c(self.relax_per_s),
             rate_ul_s: c(self.rate_ul_s),
         }
+    }
+}
+
+/// `h` as [`crate::Actuator`] writes it: to a binary format (the device's
+/// postcard blob, positional) always; to a human-readable one (the TOML
+/// file) only where it is a model, so that a file without one has no
+/// table, as files from before hysteresis models.
+pub fn serialize_for_format<T: Real, S: Serializer>(
+    h: &Hysteresis<T>,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
+    if serializer.is_human_readable() {
+        h.model().serialize(serializer)
+    } else {
+        h.serialize(serializer)
+    }
+}
+
+/// Reads what [`serialize_for_format`] writes: a human-readable format's
+/// absent (none) or present model, a binary one's four numbers.
+pub fn deserialize_for_format<'de, T: Real, D: Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Hysteresis<T>, D::Error> {
+    if deserializer.is_human_readable() {
+        Ok(Option::<Hysteresis<T>>::deserialize(deserializer)?.unwrap_or_default())
+    } else {
+        Hysteresis::deserialize(deserializer)
     }
 }
 
