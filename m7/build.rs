@@ -8,6 +8,7 @@
 #[path = "src/vectors.rs"]
 mod vectors;
 
+use estimator_core::hysteresis::Branch;
 use std::{error::Error, fs, io::Read, path::Path};
 
 use estimator_core::{
@@ -38,7 +39,12 @@ fn main() -> Result<()> {
     println!("cargo:rerun-if-changed={}", calibration_path.display());
     let text = fs::read_to_string(&calibration_path)?;
     let estimator = calfile::parse(&text).map_err(|e| format!("calibration.toml: {e}"))?;
-    let sample_cal = estimator.calibration().clone();
+    let mut sample_cal = estimator.calibration().clone();
+    // As the device's blob carries it: without the hysteresis models
+    // (`Actuator::hysteresis`), so the step here is the device's.
+    for a in sample_cal.actuators.iter_mut() {
+        a.hysteresis = Default::default();
+    }
     if sample_cal.actuators.len() != 6 {
         return Err("the vectors are written for the sample's six actuators".into());
     }
@@ -243,6 +249,7 @@ impl Case {
             &settings,
             &self.reading,
             self.moving,
+            &Branch::default(),
             &mut after,
             &mut contact_after,
         );
@@ -273,6 +280,7 @@ impl Case {
                     &settings64,
                     &reading64,
                     self.moving,
+                    &Branch::default(),
                     &mut self.preload.cast(),
                     &mut { self.contact },
                 );
@@ -377,7 +385,7 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
                 *history.contact(),
                 filter.clone(),
             );
-            let mut e = history.step(estimator, &Settings::default(), &reading);
+            let mut e = history.step(estimator, &Settings::default(), &reading, elapsed_us);
             filter.apply(&Settings::default(), elapsed_us, &mut e);
             if !picked(index) {
                 continue;
@@ -612,7 +620,7 @@ fn contact_loss_cases(
     // The typical reading held long enough for its preloads to be learnt.
     let mut history = History::default();
     for _ in 0..2 * estimator_core::motion::MOVED_READINGS {
-        history.step(device, &Settings::default(), typical);
+        history.step(device, &Settings::default(), typical, 0);
     }
     let (learnt, held) = (history.preload().clone(), *history.contact());
     if learnt.learnt().is_none() {

@@ -4,6 +4,7 @@
 //! as the device runs it and in f64. Target: under 1 µs.
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use estimator_core::hysteresis::Branch;
 use estimator_core::{Calibration, ContactState, Estimator, Preload, Reading, Real, Settings};
 use std::hint::black_box;
 
@@ -37,6 +38,7 @@ fn bench<T: Real>(c: &mut Criterion, name: &str, calibration: Calibration<T>) {
         &settings,
         &reading,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -53,6 +55,7 @@ fn bench<T: Real>(c: &mut Criterion, name: &str, calibration: Calibration<T>) {
                 black_box(&settings),
                 black_box(&reading),
                 0,
+                &Branch::default(),
                 &mut preload,
                 &mut contact,
             )

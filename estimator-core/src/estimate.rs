@@ -16,6 +16,7 @@ use crate::{
     contact::{self, ContactState},
     error_model::errors_at,
     geometry::Geometry,
+    hysteresis::Branch,
     ldlt::Ldlt4,
     preload::{self, Preload},
 };
@@ -318,8 +319,15 @@ impl<T: Real> Estimator<T> {
 
     /// One estimate (docs/interfaces.md "The estimator") with its error
     /// bounds ("Error bounds"). `moving` has bit `i` set where actuator
-    /// `i + 1`'s volume moved lately ([`crate::motion::Motion`]): its
-    /// pressure then has its hysteresis in its variance. `preload` is the
+    /// `i + 1`'s volume moved lately ([`crate::motion::Motion`]). `branch`
+    /// holds each actuator's hysteresis branch ([`crate::hysteresis`]):
+    /// with a model, the offset of its interval's midpoint comes out of
+    /// `P_ext`, and the pressure's variance gains the interval's half-width
+    /// (never less, while it is not one point, than the error model's
+    /// hysteresis while the volume moved lately), and once it is one point
+    /// the model's held-out error while the volume moved lately. Without a
+    /// model, the pressure has the error model's hysteresis in its variance
+    /// while the volume moved lately. `preload` is the
     /// window of preloads learnt ([`crate::preload`]): the step takes this
     /// reading into it, and learns from it where every actuator holds.
     /// `contact` is each actuator's contact history ([`crate::contact`]):
@@ -348,6 +356,7 @@ impl<T: Real> Estimator<T> {
         settings: &Settings<T>,
         reading: &Reading<T>,
         moving: u8,
+        branch: &Branch<T>,
         preload: &mut Preload<T>,
         contact_state: &mut ContactState,
     ) -> Estimate<T> {
@@ -396,13 +405,24 @@ impl<T: Real> Estimator<T> {
             if !(v >= lo && v <= hi) {
                 status |= Status::VOLUME_OUT_OF_RANGE;
             }
-            let (p_ext, transmission) = external_pressure(a, ambient, v, p);
+            let (mut p_ext, transmission) = external_pressure(a, ambient, v, p);
+            let bit = 1u8 << i;
+            let moved = moving & bit != 0;
+            // The branch's variance in place of the hysteresis (kPa²);
+            // `None`: no model, the hysteresis while it moved.
+            let mut on_branch = None;
+            if let Some(m) = a.hysteresis.model() {
+                let [lo, hi] = branch.interval(i);
+                let half = T::of(0.5);
+                p_ext -= m.offset_kpa((lo + hi) * half);
+                let spread = m.offset_kpa((hi - lo) * half);
+                on_branch = Some((spread * spread, lo == hi, m.held_out_kpa));
+            }
             let f_raw = transmission * p_ext;
             // eq. 10, with the noise floor as the default threshold
             let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);
             let above = f_raw - threshold;
             let row_touching = above > T::zero();
-            let bit = 1u8 << i;
             // Without an error model the rule alone decides (and the alarm
             // is up for `no_error_model`).
             let mut touching = row_touching;
@@ -416,9 +436,18 @@ impl<T: Real> Estimator<T> {
                     let below = above * above > band_z2 * white_mn2;
                     touching = ContactState::decide(since, row_touching, below, settings.filter);
                     let mut pressure_kpa2 = e.pressure_kpa2;
-                    if moving & bit != 0 {
-                        pressure_kpa2 += e.hysteresis_kpa2;
-                    }
+                    let hysteresis_kpa2 = if moved { e.hysteresis_kpa2 } else { T::zero() };
+                    pressure_kpa2 += match on_branch {
+                        None => hysteresis_kpa2,
+                        // Unknown: the interval's, at least as wide as
+                        // without the model (safety first).
+                        Some((spread_kpa2, false, _)) => wider(spread_kpa2, hysteresis_kpa2),
+                        // Known: what the model left on held-out sweeps.
+                        Some((_, true, held_out_kpa)) if moved && held_out_kpa > T::zero() => {
+                            held_out_kpa * held_out_kpa
+                        }
+                        Some((_, true, _)) => hysteresis_kpa2,
+                    };
                     let raw = a2 * pressure_kpa2 + p_ext * p_ext * e.transmission + e.force_mn2;
                     // Out of contact the force is 0 whatever the noise:
                     // its variance is all kept as it is.

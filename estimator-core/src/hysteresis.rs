@@ -7,11 +7,25 @@
 //! travel, across the loop in `width_ul`, and at rest relaxes towards the
 //! mid-curve at `relax_per_s` (0: it lingers). Or, rate-dependent, the
 //! branch is `tanh(dV/dt / rate_ul_s)`: only while the volume moves. The
-//! offset is `amplitude_kpa · s` either way.
+//! offset is `amplitude_kpa · s` either way. A relaxing branch within
+//! [`SETTLED`] of the mid-curve is on it (0): so it settles exactly, in
+//! finite time, as a play's travel settles it exactly at a clamp.
+//!
+//! The step does not know the branch at first: [`Branch`] keeps, per
+//! actuator, an interval `[s_lo, s_hi]` that holds it, `[−1, 1]` at first,
+//! both ends moved by [`Hysteresis::next_interval`]. That operator is
+//! monotone and never widens the interval, so any interval holding the
+//! branch keeps holding it, and once it is one point (a clamp, the
+//! relaxation's settling, a rate branch at once) it is the branch, whatever
+//! it started from.
 
 use serde::{Deserialize, Serialize};
 
-use crate::Real;
+use crate::{Calibration, MAX_ACTUATORS, Real};
+
+/// Where a relaxing branch is taken to be on the mid-curve: `|s|` below
+/// this (its offset a thousandth of the amplitude, far below any noise).
+pub const SETTLED: f64 = 1.0 / 1024.0;
 
 /// One actuator's hysteresis model; all zero (the default) is none: the
 /// mid-curve alone.
@@ -30,6 +44,17 @@ pub struct Hysteresis<T: Real> {
     /// A rate-dependent branch: the rate at which it reaches 76 % of the
     /// amplitude (µL/s); 0 for a play.
     pub rate_ul_s: T,
+    /// The model's held-out RMS error (kPa): what `calibrate` measured of
+    /// `P_int` off mid-curve and branch on the sweep it did not fit. The
+    /// step's pressure variance while the volume moves, once the branch is
+    /// known; 0 in files from before it (the error model's hysteresis is
+    /// then used, as without a model).
+    #[serde(default = "zero")]
+    pub held_out_kpa: T,
+}
+
+fn zero<T: Real>() -> T {
+    T::zero()
 }
 
 /// Why a hysteresis model is invalid.
@@ -46,18 +71,40 @@ impl<T: Real> Hysteresis<T> {
     /// The branch after the volume moved by `dv_ul` in `dt_s` from
     /// branch `s`.
     pub fn next(&self, s: T, dv_ul: T, dt_s: T) -> T {
-        let one = T::one();
-        if self.rate_ul_s > T::zero() {
-            let rate = dv_ul / (dt_s * self.rate_ul_s);
-            T::of(libm::tanh(rate.to_f64()))
-        } else if dv_ul == T::zero() {
-            if self.relax_per_s > T::zero() {
-                s * T::of(libm::exp(-(self.relax_per_s * dt_s).to_f64()))
+        let [next, _] = self.next_interval([s, s], dv_ul, dt_s);
+        next
+    }
+
+    /// Both ends of an interval of branches moved as [`Self::next`] moves
+    /// one (the model's equation, once): monotone and non-expansive.
+    pub fn next_interval(&self, [lo, hi]: [T; 2], dv_ul: T, dt_s: T) -> [T; 2] {
+        let (zero, one) = (T::zero(), T::one());
+        if self.rate_ul_s > zero {
+            // At rest 0, whatever the time between readings.
+            let s = if dv_ul == zero {
+                zero
             } else {
-                s
+                (dv_ul / (dt_s * self.rate_ul_s)).hyperbolic_tangent()
+            };
+            [s, s]
+        } else if dv_ul == zero {
+            if self.relax_per_s > zero {
+                let decay = (-(self.relax_per_s * dt_s)).exponential();
+                let settled = T::of(SETTLED);
+                let settle = |s: T| {
+                    let s = s * decay;
+                    if s < settled && s > -settled { zero } else { s }
+                };
+                [settle(lo), settle(hi)]
+            } else {
+                [lo, hi]
             }
         } else {
-            (s + (one + one) * dv_ul / self.width_ul).clamp(-one, one)
+            let travel = (one + one) * dv_ul / self.width_ul;
+            [
+                (lo + travel).clamp(-one, one),
+                (hi + travel).clamp(-one, one),
+            ]
         }
     }
 
@@ -76,6 +123,7 @@ impl<T: Real> Hysteresis<T> {
             self.width_ul,
             self.relax_per_s,
             self.rate_ul_s,
+            self.held_out_kpa,
         ];
         let finite = values.iter().all(|x| x.is_finite() && *x >= z);
         let play = self.width_ul > z && self.rate_ul_s == z;
@@ -95,7 +143,73 @@ impl<T: Real> Hysteresis<T> {
             width_ul: c(self.width_ul),
             relax_per_s: c(self.relax_per_s),
             rate_ul_s: c(self.rate_ul_s),
+            held_out_kpa: c(self.held_out_kpa),
         }
+    }
+}
+
+/// Per actuator, the interval `[s_lo, s_hi]` its branch is known to lie in
+/// (see the module's doc): `[−1, 1]` at first and wherever a volume went
+/// missing; `[0, 0]` for an actuator without a model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Branch<T: Real> {
+    lo: [T; MAX_ACTUATORS],
+    hi: [T; MAX_ACTUATORS],
+}
+
+impl<T: Real> Default for Branch<T> {
+    fn default() -> Self {
+        Self {
+            lo: [-T::one(); MAX_ACTUATORS],
+            hi: [T::one(); MAX_ACTUATORS],
+        }
+    }
+}
+
+impl<T: Real> Branch<T> {
+    /// Takes the next reading's volumes, `elapsed_us` after the reading
+    /// whose volumes were `last_ul` (NaN: none). A volume missing now or
+    /// then, or a rate branch moved in no time, leaves its branch unknown.
+    pub fn update(
+        &mut self,
+        calibration: &Calibration<T>,
+        last_ul: &[T; MAX_ACTUATORS],
+        volumes_ul: &[T; MAX_ACTUATORS],
+        elapsed_us: u32,
+    ) {
+        let (zero, one) = (T::zero(), T::one());
+        let dt_s = T::of_u32(elapsed_us) * T::of(1e-6);
+        let ends = self.lo.iter_mut().zip(self.hi.iter_mut());
+        let volumes = last_ul.iter().zip(volumes_ul);
+        for ((a, (lo, hi)), (&last, &v)) in calibration.actuators.iter().zip(ends).zip(volumes) {
+            let Some(m) = a.hysteresis.model() else {
+                (*lo, *hi) = (zero, zero);
+                continue;
+            };
+            let dv_ul = v - last;
+            if !dv_ul.is_finite() || (m.rate_ul_s > zero && dv_ul != zero && !(dt_s > zero)) {
+                (*lo, *hi) = (-one, one);
+                continue;
+            }
+            [*lo, *hi] = m.next_interval([*lo, *hi], dv_ul, dt_s);
+        }
+    }
+
+    /// Actuator `i`'s interval `[s_lo, s_hi]`.
+    pub fn interval(&self, i: usize) -> [T; 2] {
+        match (self.lo.get(i), self.hi.get(i)) {
+            (Some(&lo), Some(&hi)) => [lo, hi],
+            _ => [-T::one(), T::one()],
+        }
+    }
+
+    /// Every one of the first `n` actuators' branches known (one point).
+    pub fn settled(&self, n: usize) -> bool {
+        self.lo
+            .iter()
+            .zip(&self.hi)
+            .take(n)
+            .all(|(lo, hi)| lo == hi)
     }
 }
 
@@ -109,6 +223,7 @@ mod tests {
             width_ul: 40.0,
             relax_per_s,
             rate_ul_s: 0.0,
+            held_out_kpa: 0.0,
         }
     }
 
@@ -137,6 +252,7 @@ mod tests {
             width_ul: 0.0,
             relax_per_s: 0.0,
             rate_ul_s: 60.0,
+            held_out_kpa: 0.0,
         };
         assert!((r.next(1.0, 0.6, 0.01) - 1.0f64.tanh()).abs() < 1e-12);
         assert_eq!(r.next(1.0, 0.0, 0.01), 0.0);

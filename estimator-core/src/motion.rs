@@ -33,6 +33,11 @@ impl<T: Real> Default for Motion<T> {
 }
 
 impl<T: Real> Motion<T> {
+    /// The last reading's volumes (NaN before any).
+    pub fn last_ul(&self) -> &[T; MAX_ACTUATORS] {
+        &self.last_ul
+    }
+
     /// Takes the next reading; returns bit `i` set where actuator `i + 1`'s
     /// volume changed (to the bit: a volume going missing is a change)
     /// within the last [`MOVED_READINGS`] readings.

@@ -10,6 +10,9 @@ use serde::{Serialize, de::DeserializeOwned};
 pub trait Real: RealField + Copy + Default + Serialize + DeserializeOwned + 'static {
     /// Converts from `f64`, rounding to nearest.
     fn of(x: f64) -> Self;
+    /// Converts from `u32`, rounding to nearest (one instruction in
+    /// `f32`, where `of` would go through `f64` in software).
+    fn of_u32(x: u32) -> Self;
     /// Widens to `f64`.
     fn to_f64(self) -> f64;
     /// Not-a-number: the value of every quantity that could not be computed.
@@ -19,10 +22,20 @@ pub trait Real: RealField + Copy + Default + Serialize + DeserializeOwned + 'sta
     /// correctly, so the bits are the same on the host and the device; on
     /// the Cortex-M7 the instruction is one of libm's sixty.
     fn root(self) -> Self;
+    /// `eˣ` in this precision (libm's, the same bits on the host and the
+    /// device): `f32` never takes the `f64` path, which the Cortex-M7's
+    /// single-precision FPU runs in software, hundreds of instructions.
+    fn exponential(self) -> Self;
+    /// `tanh x` in this precision, as [`Real::exponential`] (in `f32`
+    /// to a few units in the last place of 1, not of `tanh x`).
+    fn hyperbolic_tangent(self) -> Self;
 }
 
 impl Real for f32 {
     fn of(x: f64) -> Self {
+        x as f32
+    }
+    fn of_u32(x: u32) -> Self {
         x as f32
     }
     fn to_f64(self) -> f64 {
@@ -33,6 +46,16 @@ impl Real for f32 {
     }
     fn root(self) -> Self {
         sqrt_f32(self)
+    }
+    fn exponential(self) -> Self {
+        libm::expf(self)
+    }
+    fn hyperbolic_tangent(self) -> Self {
+        // `1 − 2 / (e²ˣ + 1)`: through `expf`, which the step links anyway
+        // (`tanhf` would bring `expm1f`, some 600 bytes of flash); within
+        // a few ulp of 1 in absolute terms, and ±1 at the extremes.
+        let e = libm::expf(self + self);
+        1.0 - 2.0 / (e + 1.0)
     }
 }
 
@@ -62,6 +85,9 @@ impl Real for f64 {
     fn of(x: f64) -> Self {
         x
     }
+    fn of_u32(x: u32) -> Self {
+        f64::from(x)
+    }
     fn to_f64(self) -> f64 {
         self
     }
@@ -70,5 +96,11 @@ impl Real for f64 {
     }
     fn root(self) -> Self {
         libm::sqrt(self)
+    }
+    fn exponential(self) -> Self {
+        libm::exp(self)
+    }
+    fn hyperbolic_tangent(self) -> Self {
+        libm::tanh(self)
     }
 }

@@ -5,6 +5,7 @@
 mod common;
 
 use common::{error_model, paper_calibration, reading_for};
+use estimator_core::hysteresis::Branch;
 use estimator_core::{AlarmLatch, ContactState, Estimator, Preload, Settings, Status, bound};
 
 /// A deterministic standard normal (Box–Muller on a 64-bit LCG).
@@ -57,6 +58,7 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
         &settings,
         &clean,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -79,6 +81,7 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
             &settings,
             &r,
             0,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default(),
         );
@@ -114,6 +117,7 @@ fn the_bound_covers_95_percent_of_noisy_readings_and_the_sds_are_the_spread() {
             &settings,
             &clean,
             0,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default(),
         )
@@ -133,6 +137,7 @@ fn the_wrench_sd_is_the_pressure_noise_through_a_and_h() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &TILTED),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -162,6 +167,7 @@ fn each_error_source_widens_the_bound() {
             &settings,
             &reading_for(&est, VOLUME_UL, &TILTED),
             0,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default(),
         )
@@ -223,6 +229,7 @@ fn a_shared_offset_at_rest_is_carried_as_the_one_offset_it_is() {
             &settings,
             r,
             moving,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default(),
         )
@@ -278,6 +285,7 @@ fn a_light_contact_below_the_threshold_widens_the_bound() {
         &settings,
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -286,6 +294,7 @@ fn a_light_contact_below_the_threshold_widens_the_bound() {
         &settings,
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -360,6 +369,7 @@ fn without_an_error_model_the_bound_is_refused_and_the_alarm_stays_up() {
         &settings,
         &reading_for(&est, VOLUME_UL, &[450.0; 6]),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );

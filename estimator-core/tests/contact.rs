@@ -5,6 +5,7 @@
 mod common;
 
 use common::{paper_calibration, reading_for};
+use estimator_core::hysteresis::Branch;
 use estimator_core::{ContactState, Estimate, Estimator, Preload, Settings, Status, tip_vector_mm};
 use nalgebra::Vector4;
 
@@ -66,6 +67,7 @@ fn a_lost_actuator_leaves_the_robot_between_the_two_ends_and_under_the_bound() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -101,6 +103,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -120,6 +123,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -133,6 +137,7 @@ fn an_uncertain_contact_is_counted_both_ways() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -151,6 +156,7 @@ fn a_ring_off_the_wall_cannot_hold_the_tilt_and_raises_the_alarm() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -163,6 +169,7 @@ fn a_ring_off_the_wall_cannot_hold_the_tilt_and_raises_the_alarm() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -179,6 +186,7 @@ fn nothing_pressed_holds_nothing() {
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &[0.0; 6]),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -193,6 +201,7 @@ fn nothing_pressed_holds_nothing() {
         &high,
         &reading_for(&est, VOLUME_UL, &PUSHED),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );

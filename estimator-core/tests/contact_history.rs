@@ -52,20 +52,20 @@ fn a_force_in_the_band_keeps_the_contact_above_it_for_at_most_the_hold() {
     let in_band_mn = threshold - 0.5 * band;
     let dipped = reading_for(&est, VOLUME_UL, &forces(in_band_mn));
     let (mut on, mut rule) = (History::default(), History::default());
-    assert_eq!(on.step(&est, &settings, &pressed).contact, 0b11_1111);
-    rule.step(&est, &off(), &pressed);
+    assert_eq!(on.step(&est, &settings, &pressed, 0).contact, 0b11_1111);
+    rule.step(&est, &off(), &pressed, 0);
     for r in 1..=u32::from(HOLD_READINGS) {
-        let e = on.step(&est, &settings, &dipped);
+        let e = on.step(&est, &settings, &dipped, 0);
         assert_eq!(e.contact, 0b11_1111, "reading {r} in the band: held");
         assert!((e.forces_mn[0] - in_band_mn).abs() < 1e-6, "its own force");
         // Filter off, the rule alone: out, its force 0.
-        let r = rule.step(&est, &off(), &dipped);
+        let r = rule.step(&est, &off(), &dipped, 0);
         assert_eq!(r.contact, 0b11_1110);
         assert_eq!(r.forces_mn[0], 0.0);
         // Either decision's variance counts the other: the same spread.
         assert_eq!(e.wrench_sd, r.wrench_sd);
     }
-    let e = on.step(&est, &settings, &dipped);
+    let e = on.step(&est, &settings, &dipped, 0);
     assert_eq!(e.contact, 0b11_1110, "held no longer than the hold");
 }
 
@@ -78,13 +78,13 @@ fn below_the_band_or_with_nothing_above_to_hold_the_rule_decides() {
     let below = reading_for(&est, VOLUME_UL, &forces(threshold - 1.5 * band));
     let dipped = reading_for(&est, VOLUME_UL, &forces(threshold - 0.5 * band));
     let mut history = History::default();
-    history.step(&est, &settings, &pressed);
-    let e = history.step(&est, &settings, &below);
+    history.step(&est, &settings, &pressed, 0);
+    let e = history.step(&est, &settings, &below, 0);
     assert_eq!(e.contact, 0b11_1110, "below the band: out at once");
     // Once clearly out, a force back in the band is not a contact.
-    let e = history.step(&est, &settings, &dipped);
+    let e = history.step(&est, &settings, &dipped, 0);
     assert_eq!(e.contact, 0b11_1110, "nothing above the threshold to hold");
-    let e = History::default().step(&est, &settings, &dipped);
+    let e = History::default().step(&est, &settings, &dipped, 0);
     assert_eq!(e.contact, 0b11_1110, "no history: the rule");
 }
 
@@ -120,13 +120,13 @@ fn the_decision_depends_on_the_last_hold_plus_one_readings_only() {
     let mut whole = History::default();
     let decided: Vec<u8> = readings
         .iter()
-        .map(|r| whole.step(&est, &settings, r).contact)
+        .map(|r| whole.step(&est, &settings, r, 0).contact)
         .collect();
     let held = decided
         .iter()
         .zip(&readings)
         .filter(|(c, r)| {
-            let rule = History::default().step(&est, &off(), r).contact;
+            let rule = History::default().step(&est, &off(), r, 0).contact;
             **c != rule
         })
         .count();
@@ -136,7 +136,7 @@ fn the_decision_depends_on_the_last_hold_plus_one_readings_only() {
         let mut fresh = History::default();
         let mut last = 0;
         for r in &readings[t + 1 - window..=t] {
-            last = fresh.step(&est, &settings, r).contact;
+            last = fresh.step(&est, &settings, r, 0).contact;
         }
         assert_eq!(last, decided[t], "reading {t}");
     }

@@ -3,6 +3,7 @@
 mod common;
 
 use common::{actuator, paper_calibration, reading_for};
+use estimator_core::hysteresis::Branch;
 use estimator_core::{
     CalibrationError, ContactState, Estimator, MAX_ACTUATORS, Preload, Reading, Settings, Status,
     calibration::Field,
@@ -25,6 +26,7 @@ fn forces_are_recovered_and_give_the_wrench_and_deflection() {
         &Settings::default(),
         &reading_for(&est, 600.0, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -65,6 +67,7 @@ fn contact_needs_force_above_the_threshold() {
         &Settings::default(),
         &reading_for(&est, 400.0, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -81,6 +84,7 @@ fn contact_needs_force_above_the_threshold() {
         &paper,
         &reading_for(&est, 400.0, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -98,6 +102,7 @@ fn unsafe_tip_raises_the_alarm() {
         &Settings::default(),
         &reading_for(&est, 300.0, &forces),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -114,6 +119,7 @@ fn unsafe_tip_raises_the_alarm() {
             &between,
             &reading_for(&est, 300.0, &forces),
             0,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default()
         )
@@ -128,6 +134,7 @@ fn unsafe_tip_raises_the_alarm() {
             &lenient,
             &reading_for(&est, 300.0, &forces),
             0,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default()
         )
@@ -144,6 +151,7 @@ fn a_missing_reading_is_a_sensor_fault() {
         &Settings::default(),
         &r,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -157,9 +165,16 @@ fn a_missing_reading_is_a_sensor_fault() {
     assert!(e.wrench.fx_mn.is_nan() && e.deflection.dx_mm.is_nan() && e.tip_mm.is_nan());
     let faulted = |r: &Reading<f64>| {
         let (mut preload, mut contact) = (Preload::default(), ContactState::default());
-        est.step(&Settings::default(), r, 0, &mut preload, &mut contact)
-            .status
-            .contains(Status::SENSOR_FAULT)
+        est.step(
+            &Settings::default(),
+            r,
+            0,
+            &Branch::default(),
+            &mut preload,
+            &mut contact,
+        )
+        .status
+        .contains(Status::SENSOR_FAULT)
     };
     // Outside the sensor's range is a fault too.
     r.pressures_kpa[3] = 200.0;
@@ -177,6 +192,7 @@ fn volume_outside_the_characterised_range_is_flagged_but_estimated() {
         &Settings::default(),
         &r,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -203,6 +219,7 @@ fn ill_conditioned_stiffness_is_flagged_not_solved() {
         &Settings::default(),
         &reading_for(&est, 500.0, &[100.0; 6]),
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -304,6 +321,7 @@ fn calibration_is_validated() {
             width_ul: 40.0,
             relax_per_s: 0.5,
             rate_ul_s: 0.0,
+            held_out_kpa: 0.0,
         };
     assert_eq!(bad(|c| c.actuators[2].hysteresis = PLAY), None);
     assert_eq!(
@@ -341,6 +359,7 @@ fn single_precision_agrees_with_double() {
             &Settings::default(),
             &r64,
             0,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default(),
         ),
@@ -348,6 +367,7 @@ fn single_precision_agrees_with_double() {
             &Settings::default(),
             &r32,
             0,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default(),
         ),
@@ -398,6 +418,7 @@ fn zeroing_takes_the_leading_zero_volume_mean() {
         &Settings::default(),
         &drift,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -407,6 +428,7 @@ fn zeroing_takes_the_leading_zero_volume_mean() {
         &Settings::default(),
         &drift,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -501,9 +523,9 @@ proptest! {
             r32.pressures_kpa[i] = p[i] as f32;
         }
         let settings = Settings { contact_threshold_mn: threshold, ..Settings::default() };
-        check_flags(&est.step(&settings, &r, 0, &mut Preload::default(), &mut ContactState::default()), 6)?;
+        check_flags(&est.step(&settings, &r, 0, &Branch::default(), &mut Preload::default(), &mut ContactState::default()), 6)?;
         let s32 = Settings { contact_threshold_mn: threshold.map(|t| t as f32), ..Settings::default() };
-        check_flags(&est32.step(&s32, &r32, 0, &mut Preload::default(), &mut ContactState::default()), 6)?;
+        check_flags(&est32.step(&s32, &r32, 0, &Branch::default(), &mut Preload::default(), &mut ContactState::default()), 6)?;
     }
 
     #[test]
@@ -526,6 +548,6 @@ proptest! {
         let mut r = Reading::default();
         r.volumes_ul.copy_from_slice(&v);
         r.pressures_kpa.copy_from_slice(&p);
-        check_flags(&est.step(&Settings::default(), &r, 0, &mut Preload::default(), &mut ContactState::default()), n)?;
+        check_flags(&est.step(&Settings::default(), &r, 0, &Branch::default(), &mut Preload::default(), &mut ContactState::default()), n)?;
     }
 }

@@ -99,7 +99,7 @@ impl Device {
 
     /// One cycle: the per-row estimate, the filtered one, the latched alarm.
     fn cycle(&mut self, r: &Reading<f64>) -> (Estimate<f64>, Estimate<f64>, bool) {
-        let row = self.history.step(&self.est, &self.settings, r);
+        let row = self.history.step(&self.est, &self.settings, r, 0);
         let mut e = row;
         self.filter.apply(&self.settings, CYCLE_US, &mut e);
         let alarm = self.latch.update(e.alarm, e.tip_mm, &self.settings);

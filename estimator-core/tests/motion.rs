@@ -6,6 +6,7 @@
 mod common;
 
 use common::{paper_calibration, reading_for};
+use estimator_core::hysteresis::Branch;
 use estimator_core::{
     ContactState, Estimate, Estimator, History, Preload, Reading, Settings,
     history::LEAD_IN,
@@ -50,6 +51,7 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
         &settings,
         &r,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -57,6 +59,7 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
         &settings,
         &r,
         0b11_1111,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -75,6 +78,7 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
         &settings,
         &r,
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -84,6 +88,7 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
             &settings,
             &r,
             0b11_1111,
+            &Branch::default(),
             &mut Preload::default(),
             &mut ContactState::default()
         )
@@ -95,6 +100,7 @@ fn hysteresis_widens_the_bound_while_the_volumes_move() {
         &settings,
         &r,
         0b1,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -106,7 +112,7 @@ fn replay(est: &Estimator<f64>, readings: &[Reading<f64>]) -> Vec<Estimate<f64>>
     let mut history = History::default();
     readings
         .iter()
-        .map(|r| history.step(est, &Settings::default(), r))
+        .map(|r| history.step(est, &Settings::default(), r, 0))
         .collect()
 }
 
@@ -122,9 +128,14 @@ fn lead_ins_match(
     let settings = Settings::default();
     for cut in cuts {
         let mut history = History::default();
-        history.lead_in(est, &settings, &readings[cut.saturating_sub(LEAD_IN)..cut]);
+        history.lead_in(
+            est,
+            &settings,
+            &readings[cut.saturating_sub(LEAD_IN)..cut],
+            &[],
+        );
         for (row, (a, r)) in whole.iter().zip(readings).enumerate().skip(cut).take(rows) {
-            let b = history.step(est, &settings, r);
+            let b = history.step(est, &settings, r, 0);
             assert_eq!(
                 format!("{a:?}"),
                 format!("{b:?}"),
@@ -158,6 +169,7 @@ fn a_lead_in_taken_whole_leaves_the_preloads_as_stepping_each_reading_would() {
         &settings,
         &readings[450],
         0,
+        &Branch::default(),
         &mut Preload::default(),
         &mut ContactState::default(),
     );
@@ -245,9 +257,9 @@ proptest! {
         }
         // The lead-in taken whole, the step run only where the window keeps it.
         let mut history = History::default();
-        history.lead_in(&est, &Settings::default(), &readings[lead..cut]);
+        history.lead_in(&est, &Settings::default(), &readings[lead..cut], &[]);
         for (row, (a, r)) in whole[cut..].iter().zip(&readings[cut..]).enumerate() {
-            let b = history.step(&est, &Settings::default(), r);
+            let b = history.step(&est, &Settings::default(), r, 0);
             prop_assert_eq!(format!("{a:?}"), format!("{b:?}"), "row {} after a lead-in", row);
         }
     }

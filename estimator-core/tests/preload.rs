@@ -60,6 +60,7 @@ fn learnt(est: &Estimator<f64>, p: &[f64]) -> History<f64> {
             est,
             &Settings::default(),
             &reading_for(est, VOLUME_UL, &forces(est, p, &u, None)),
+            0,
         );
         assert_eq!(e.contact, 0b11_1111, "row {r}: all hold");
     }
@@ -89,14 +90,14 @@ fn with_the_preloads_learnt_a_lost_actuator_leaves_the_deflection_exact() {
             VOLUME_UL,
             &forces(&est, &p, &truth, Some((3, f_lost))),
         );
-        let e = learnt(&est, &p).step(&est, &Settings::default(), &reading);
+        let e = learnt(&est, &p).step(&est, &Settings::default(), &reading, 0);
         assert_eq!(e.status, Status::empty(), "{f_lost} mN");
         assert_eq!(e.contact & 0b1000 != 0, held, "{f_lost} mN: actuator 4");
         let off = Settings {
             filter: false,
             ..Settings::default()
         };
-        let rule = learnt(&est, &p).step(&est, &off, &reading);
+        let rule = learnt(&est, &p).step(&est, &off, &reading, 0);
         assert_eq!(rule.contact & 0b1000, 0, "{f_lost} mN, filter off: out");
         assert_eq!(rule.deflection, e.deflection, "the same end either way");
         let error = (deflection(&e) - truth).abs().max();
@@ -106,7 +107,7 @@ fn with_the_preloads_learnt_a_lost_actuator_leaves_the_deflection_exact() {
         );
         assert!(e.tip_bound_mm >= e.tip_mm && e.tip_bound_mm < e.tip_mm + 0.2);
         // Without the preloads the step cannot know where it is.
-        let fresh = History::default().step(&est, &Settings::default(), &reading);
+        let fresh = History::default().step(&est, &Settings::default(), &reading, 0);
         assert!(
             (deflection(&fresh) - truth).abs().max() > 0.05,
             "fresh: {:?}",
@@ -132,6 +133,7 @@ fn with_the_preloads_learnt_an_actuator_near_its_threshold_leaves_the_deflection
         &est,
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &f),
+        0,
     );
     assert_eq!(e.status, Status::empty());
     assert_eq!(e.contact, 0b11_1111, "actuator 4 still in contact");
@@ -143,6 +145,7 @@ fn with_the_preloads_learnt_an_actuator_near_its_threshold_leaves_the_deflection
         &est,
         &Settings::default(),
         &reading_for(&est, VOLUME_UL, &f),
+        0,
     );
     assert!(
         fresh.tip_bound_mm - fresh.tip_mm > 2.0 * (e.tip_bound_mm - e.tip_mm),
@@ -161,7 +164,7 @@ fn a_volume_that_moves_forgets_the_preloads() {
     let mut history = learnt(&est, &p);
     let mut reading = reading_for(&est, VOLUME_UL, &forces(&est, &p, &truth, Some((3, 0.0))));
     reading.volumes_ul[5] += 0.25;
-    let e = history.step(&est, &Settings::default(), &reading);
+    let e = history.step(&est, &Settings::default(), &reading, 0);
     assert!(
         (deflection(&e) - truth).abs().max() > 0.05,
         "{:?}",
@@ -177,14 +180,14 @@ fn a_preload_not_confirmed_for_preload_rows_readings_is_forgotten() {
     let reading = reading_for(&est, VOLUME_UL, &forces(&est, &p, &truth, Some((3, 0.0))));
     let mut history = learnt(&est, &p);
     for row in 1..=PRELOAD_ROWS {
-        let e = history.step(&est, &Settings::default(), &reading);
+        let e = history.step(&est, &Settings::default(), &reading, 0);
         let error = (deflection(&e) - truth).abs().max();
         assert!(
             error < 1e-9,
             "row {row} after the last learnt: off by {error}"
         );
     }
-    let e = history.step(&est, &Settings::default(), &reading);
+    let e = history.step(&est, &Settings::default(), &reading, 0);
     assert!(history.preload().learnt().is_none());
     assert!(
         (deflection(&e) - truth).abs().max() > 0.05,
@@ -204,7 +207,7 @@ fn no_preload_is_learnt_from_a_force_within_its_noise_floor_of_the_threshold() {
     let reading = reading_for(&est, VOLUME_UL, &f);
     let mut history = History::default();
     for _ in 0..300 {
-        let e = history.step(&est, &Settings::default(), &reading);
+        let e = history.step(&est, &Settings::default(), &reading, 0);
         assert_eq!(e.contact, 0b11_1111);
     }
     assert!(history.preload().learnt().is_none());
@@ -212,7 +215,7 @@ fn no_preload_is_learnt_from_a_force_within_its_noise_floor_of_the_threshold() {
     let mut history = History::default();
     let reading = reading_for(&est, VOLUME_UL, &forces(&est, &p, &Vector4::zeros(), None));
     for _ in 0..300 {
-        history.step(&est, &Settings::default(), &reading);
+        history.step(&est, &Settings::default(), &reading, 0);
     }
     let learnt = history.preload().learnt().unwrap();
     for (a, b) in learnt.preload_mn.iter().zip(&p) {

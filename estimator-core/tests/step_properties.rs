@@ -263,7 +263,7 @@ fn run<T: Real>(
     let mut history = History::default();
     let mut latch = AlarmLatch::default();
     for r in readings {
-        let e = history.step(estimator, settings, r);
+        let e = history.step(estimator, settings, r, 0);
         check(&e, n, settings.admissible_radius_mm)?;
         let alarm = latch.update(e.alarm, e.tip_mm, settings);
         prop_assert!(

@@ -339,11 +339,11 @@ where
         let faults = self.config.latched_faults
             | self.take_pressures(&mut reading)
             | self.take_volumes(now, &mut reading);
-        let (mut estimate, faults) = self.estimate(&reading, faults);
+        let elapsed_us = u32::try_from(elapsed_us).unwrap_or(u32::MAX);
+        let (mut estimate, faults) = self.estimate(&reading, faults, elapsed_us);
         // Filtered after the step, before the latch; a device fault is
         // never smoothed (the next cycle starts the filter again).
         if faults.is_empty() {
-            let elapsed_us = u32::try_from(elapsed_us).unwrap_or(u32::MAX);
             self.filter
                 .apply(&self.config.settings, elapsed_us, &mut estimate);
         } else {
@@ -421,8 +421,14 @@ where
     /// The estimate of `reading` (ambient taken while the rig starts at
     /// zero volume, hysteresis where the volumes moved lately) with the
     /// plausibility flags of the readings so far, and
-    /// the faults with the calibration's.
-    fn estimate(&mut self, reading: &Reading<f32>, faults: Fault) -> (Estimate<f32>, Fault) {
+    /// the faults with the calibration's; `elapsed_us` since the reading
+    /// before (the branches' time).
+    fn estimate(
+        &mut self,
+        reading: &Reading<f32>,
+        faults: Fault,
+        elapsed_us: u32,
+    ) -> (Estimate<f32>, Fault) {
         let Some(estimator) = &mut self.estimator else {
             return (
                 Estimate::unknown(Status::empty()),
@@ -433,7 +439,8 @@ where
             let ambient = self.zeroing.ambient_kpa(estimator.calibration());
             estimator.set_ambient_kpa(&ambient);
         }
-        let estimate = self.history.step(estimator, &self.config.settings, reading);
+        let settings = &self.config.settings;
+        let estimate = self.history.step(estimator, settings, reading, elapsed_us);
         (estimate, faults)
     }
 

@@ -82,6 +82,10 @@ impl<const TX: usize> Link<TX> {
     }
 
     /// Queues `message` whole, or drops it (counted) if the queue is full.
+    /// Never inlined: the device sends from some sixteen places, and
+    /// inlined into each (as the compiler may choose when the loop around
+    /// them changes) it cost some 8 KB of flash.
+    #[inline(never)]
     pub fn send(&mut self, message: &DeviceMessage) -> bool {
         let mut frame = [0u8; MAX_DEVICE_FRAME_LEN];
         let Ok(bytes) = protocol::encode(message, &mut frame) else {

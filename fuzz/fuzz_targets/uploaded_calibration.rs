@@ -36,12 +36,12 @@ fuzz_target!(|data: &[u8]| {
     // As the device steps: with its history (motion, plausibility, preloads).
     let mut history = History::default();
     for reading in &readings {
-        let e = history.step(&estimator, &settings, reading);
+        let e = history.step(&estimator, &settings, reading, 0);
         assert!(
             e.tip_mm.is_finite() || e.alarm,
             "an unknown tip raises the alarm"
         );
     }
     estimator.set_ambient_kpa(&[101.0; MAX_ACTUATORS]);
-    let _ = history.step(&estimator, &settings, &readings[2]);
+    let _ = history.step(&estimator, &settings, &readings[2], 0);
 });

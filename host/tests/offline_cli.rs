@@ -627,8 +627,9 @@ fn row_by_row(trial: &Path, filter: bool) -> Vec<u8> {
             r.pressures_kpa[i] = cells[7 + i].parse::<f32>().unwrap();
         }
         let t_s: f64 = cells[0].parse().unwrap();
-        let mut e = history.step(&estimator, &settings, &r);
-        filtered.apply(&settings, elapsed_us(last_t_s, t_s), &mut e);
+        let us = elapsed_us(last_t_s, t_s);
+        let mut e = history.step(&estimator, &settings, &r, us);
+        filtered.apply(&settings, us, &mut e);
         last_t_s = Some(t_s);
         let alarm = latch.update(e.alarm, e.tip_mm, &settings);
         let frame = protocol::EstimateFrame::of_estimate(&r, &e, 6, Default::default(), alarm);

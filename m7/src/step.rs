@@ -4,6 +4,7 @@
 //! with its deflection taken through an SVD pseudo-inverse of `K`, the kind
 //! of change to the hot path that the step's instruction budget must catch.
 
+use estimator_core::hysteresis::Branch;
 use estimator_core::{ContactState, Estimate, Estimator, Filter, Preload, Reading, Settings};
 
 /// What the step carries from one reading to the next, as the device
@@ -30,6 +31,7 @@ impl Carried {
             settings,
             reading,
             moving,
+            &Branch::default(),
             &mut self.preload,
             &mut self.contact,
         )

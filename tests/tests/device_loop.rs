@@ -99,7 +99,7 @@ fn frames_carry_exactly_what_the_core_estimates() {
             let ambient = zeroing.ambient_kpa(core.calibration());
             core.set_ambient_kpa(&ambient);
         }
-        let mut e = history.step(&core, &Settings::default(), &r);
+        let mut e = history.step(&core, &Settings::default(), &r, 0);
         // Filtered as the device does, a device fault starting it again.
         let elapsed_us = last_us.map_or(0, |t: u64| (f.t_us - t) as u32);
         last_us = Some(f.t_us);

@@ -89,8 +89,8 @@ fn single_precision_matches_the_double_reference() {
                 r64.pressures_kpa[i] = f64::from(r32.pressures_kpa[i]);
             }
             let (a, b) = (
-                h64.step(&e64, &Settings::default(), &r64),
-                h32.step(&e32, &Settings::default(), &r32),
+                h64.step(&e64, &Settings::default(), &r64, 0),
+                h32.step(&e32, &Settings::default(), &r32, 0),
             );
             assert_eq!(a.status.bits(), b.status.bits(), "{trial} row {r}");
             contact_flips += (a.contact ^ b.contact).count_ones();

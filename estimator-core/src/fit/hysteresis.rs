@@ -71,6 +71,7 @@ fn unit(kind: Kind, parameter: f64) -> Hysteresis<f64> {
         width_ul,
         relax_per_s: 0.0,
         rate_ul_s,
+        held_out_kpa: 0.0,
     }
 }
 
@@ -192,6 +193,9 @@ fn score_all(
         _ => {
             let mut m = unit(kind, parameter);
             m.amplitude_kpa = amplitude(&m, inflation, full);
+            // The error it leaves on the sweep it did not see.
+            let index = if kind == Kind::Play { 1 } else { 2 };
+            m.held_out_kpa = rms.get(index).copied().unwrap_or(f64::NAN);
             Some(m)
         }
     };
@@ -432,6 +436,7 @@ mod tests {
             width_ul: 40.0,
             relax_per_s: 0.0,
             rate_ul_s: 0.0,
+            held_out_kpa: 0.0,
         };
         let c = chosen(&sweeps(Some(truth)));
         assert_eq!(c.kind, Kind::Play, "{c:?}");

@@ -473,12 +473,16 @@ impl<'a> Trial<'a> {
         let (header, cols, path) = (&self.header, &self.cols, self.path);
         let input = &mut self.input;
         let spare = &Spare::default();
+        let restep = |block: &Block, start: End| {
+            step_block(header, cols, path, block, start, estimator, settings, spare)
+        };
+        let restep = &restep;
         let totals = std::thread::scope(|scope| {
             let format_tx = task_tx.clone();
             let writer = scope.spawn(|| {
                 let mut out = Output::new(tmp.as_file(), output, *settings, from_boot, spare);
                 out.write(header_line.as_bytes())?;
-                out.write_in_order(done_rx, format_tx, credit_tx, &progress)
+                out.write_in_order(done_rx, format_tx, credit_tx, &progress, restep)
             });
             let reader_done = done_tx.clone();
             scope.spawn(move || {
@@ -524,7 +528,7 @@ impl<'a> Trial<'a> {
                     let done = match task {
                         Task::Step(work) => Done::Stepped(
                             work.index,
-                            estimate_chunk(header, cols, path, &work, estimator, settings, spare),
+                            estimate_chunk(header, cols, path, work, estimator, settings, spare),
                         ),
                         Task::Format(filtered) => filtered.format(cols.n, spare),
                     };
@@ -552,12 +556,69 @@ impl<'a> Trial<'a> {
 
 /// Estimates a piece's rows, after its lead-in, the rows before it that
 /// the plausibility flags and the volumes' motion depend on (already
-/// estimated, in the piece before).
+/// estimated, in the piece before); where the lead-in cannot know a
+/// branch (a lingering play it did not settle), the piece is left to the
+/// writer, to be stepped from the history the piece before ended with.
 fn estimate_chunk(
     header: &Header,
     cols: &Columns,
     path: &Path,
-    work: &Work,
+    work: Work,
+    estimator: &Estimator<f32>,
+    settings: &Settings<f32>,
+    spare: &Spare,
+) -> Result<Chunk> {
+    let mut ends = Vec::with_capacity(cols.width);
+    // Estimated already, with the piece before: taken as the device took it.
+    let (mut lead, mut elapsed_us, mut lines) = (Vec::new(), Vec::new(), 0);
+    let mut last_t_s = None;
+    for (line, bytes) in input::lines(&work.lead, 0) {
+        lines += 1;
+        if let Ok(row) = parse_row(bytes, &mut ends, cols, header, path, line) {
+            elapsed_us.push(filter::elapsed_us(last_t_s, row.t_s));
+            last_t_s = Some(row.t_s);
+            lead.push(row.reading);
+        }
+    }
+    let mut history = History::default();
+    // A lead-in shorter than the most taken starts the file.
+    let exact =
+        history.lead_in(estimator, settings, &lead, &elapsed_us) || lines < history::LEAD_IN;
+    if !exact {
+        return Ok(Chunk {
+            out: Vec::new(),
+            verdicts: Vec::new(),
+            stepped: Vec::new(),
+            consumed: work.block.consumed,
+            end: Box::default(),
+            deferred: Some(work.block),
+        });
+    }
+    let start = End {
+        history,
+        t_s: last_t_s,
+    };
+    step_block(
+        header,
+        cols,
+        path,
+        &work.block,
+        start,
+        estimator,
+        settings,
+        spare,
+    )
+}
+
+/// Steps a piece's rows from `start`, the history (and time) the rows
+/// before it left.
+#[allow(clippy::too_many_arguments)]
+fn step_block(
+    header: &Header,
+    cols: &Columns,
+    path: &Path,
+    block: &Block,
+    start: End,
     estimator: &Estimator<f32>,
     settings: &Settings<f32>,
     spare: &Spare,
@@ -571,17 +632,16 @@ fn estimate_chunk(
     let mut verdicts = Vec::new();
     let mut stepped = Vec::new();
     let mut ends = Vec::with_capacity(cols.width);
-    // Estimated already, with the piece before: taken as the device took it.
-    let lead: Vec<_> = input::lines(&work.lead, 0)
-        .filter_map(|(line, bytes)| parse_row(bytes, &mut ends, cols, header, path, line).ok())
-        .map(|row| row.reading)
-        .collect();
-    let mut history = History::default();
-    history.lead_in(estimator, settings, &lead);
-    for (line, bytes) in work.block.lines() {
+    let End {
+        mut history,
+        t_s: mut last_t_s,
+    } = start;
+    for (line, bytes) in block.lines() {
         let row = parse_row(bytes, &mut ends, cols, header, path, line)?;
         let time = field(bytes, &ends, cols.t).trim_ascii();
-        let estimate = history.step(estimator, settings, &row.reading);
+        let elapsed_us = filter::elapsed_us(last_t_s, row.t_s);
+        last_t_s = Some(row.t_s);
+        let estimate = history.step(estimator, settings, &row.reading, elapsed_us);
         if settings.filter {
             // Filtered, latched and written in order.
             let start = out.len();
@@ -606,8 +666,21 @@ fn estimate_chunk(
         out,
         verdicts,
         stepped,
-        consumed: work.block.consumed,
+        consumed: block.consumed,
+        end: Box::new(End {
+            history,
+            t_s: last_t_s,
+        }),
+        deferred: None,
     })
+}
+
+/// Where the rows before a piece left the step: its history and the last
+/// row's time.
+#[derive(Default, Clone)]
+struct End {
+    history: History,
+    t_s: Option<f64>,
 }
 
 /// A row stepped in parallel, to be filtered, latched and written in order.
@@ -663,7 +736,15 @@ struct Chunk {
     stepped: Vec<Stepped>,
     /// How far into the file its piece ends, for progress.
     consumed: u64,
+    /// Where its last row left the step (boxed: a history is some
+    /// 1,400 bytes, and chunks move through channels).
+    end: Box<End>,
+    /// A piece not stepped: its lead-in could not know a branch.
+    deferred: Option<Block>,
 }
+
+/// Steps a deferred piece from the history the piece before ended with.
+type Restep<'a> = dyn Fn(&Block, End) -> Result<Chunk> + 'a;
 
 /// A piece filtered and latched in order, to be formatted.
 struct Filtered {
@@ -754,6 +835,8 @@ struct Output<'a> {
     latch: Latch,
     /// Where the text of the pieces written goes.
     spare: &'a Spare,
+    /// Where the piece before left the step.
+    end: End,
 }
 
 impl<'a> Output<'a> {
@@ -770,6 +853,7 @@ impl<'a> Output<'a> {
             path,
             latch: Latch::new(settings, from_boot),
             spare,
+            end: End::default(),
         }
     }
 
@@ -790,6 +874,7 @@ impl<'a> Output<'a> {
         format: std::sync::mpsc::SyncSender<Task>,
         credits: std::sync::mpsc::SyncSender<()>,
         progress: &Progress,
+        restep: &Restep<'_>,
     ) -> Result<Summary> {
         let (mut stepped, mut formatted) = (BTreeMap::new(), BTreeMap::new());
         let (mut to_filter, mut to_write, mut pieces) = (0, 0, None);
@@ -801,6 +886,10 @@ impl<'a> Output<'a> {
             }
             while let Some(chunk) = stepped.remove(&to_filter) {
                 let mut chunk = chunk?;
+                if let Some(block) = chunk.deferred.take() {
+                    chunk = restep(&block, std::mem::take(&mut self.end))?;
+                }
+                self.end = (*chunk.end).clone();
                 if chunk.stepped.is_empty() {
                     self.latch_alarms(&mut chunk);
                     formatted.insert(to_filter, (chunk.out, chunk.consumed));

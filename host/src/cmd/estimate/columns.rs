@@ -4,7 +4,9 @@
 //! instead of text. Pieces of rows are estimated in parallel, each after
 //! its lead-in, and latched in order, as the file's are.
 
-use estimator_core::{Estimate, Estimator, Reading, Settings, history, zeroing::AmbientZeroing};
+use estimator_core::{
+    Estimate, Estimator, Reading, Settings, filter, history, zeroing::AmbientZeroing,
+};
 use protocol::status::Fault;
 use rayon::prelude::*;
 
@@ -70,12 +72,14 @@ pub fn estimate(
     let mut latch = Latch::new(*settings, table.header.find("seq").is_some());
     let mut done = 0;
     let report = PIECE_ROWS * PIECES_PER_REPORT;
+    // Where the piece before left the step.
+    let mut end = History::default();
     for (wave, (pieces, status)) in pieces
         .chunks_mut(PIECES_PER_REPORT)
         .zip(status_pieces.chunks_mut(PIECES_PER_REPORT))
         .enumerate()
     {
-        let verdicts: Vec<Result<Stepped>> = pieces
+        let verdicts: Vec<Result<(Stepped, History)>> = pieces
             .par_iter_mut()
             .zip(status.par_iter_mut())
             .enumerate()
@@ -87,12 +91,25 @@ pub fn estimate(
                     estimator: &estimator,
                     settings,
                 };
-                piece.estimate(start, columns, status)
+                piece.estimate(start, columns, status, None)
             })
             .collect();
         for (k, piece) in verdicts.into_iter().enumerate() {
             let start = wave * report + k * PIECE_ROWS;
-            let verdicts = match piece? {
+            let (mut stepped, mut ended) = piece?;
+            if matches!(stepped, Stepped::Deferred) {
+                let piece = Piece {
+                    table,
+                    cols: &cols,
+                    estimator: &estimator,
+                    settings,
+                };
+                let from = std::mem::take(&mut end);
+                (stepped, ended) = piece.estimate(start, &mut pieces[k], status[k], Some(from))?;
+            }
+            end = ended;
+            let verdicts = match stepped {
+                Stepped::Deferred => Vec::new(),
                 Stepped::Done(verdicts) => verdicts,
                 // The filter runs in order, as on the device.
                 Stepped::Rows(rows) => {
@@ -175,10 +192,13 @@ fn read_row(table: &Table, cols: &Columns, r: usize) -> Result<Row> {
 }
 
 /// A piece's rows: done (cells and verdicts), or, with the filter on,
-/// stepped only, to be filtered and written in order.
+/// stepped only, to be filtered and written in order; or not stepped, its
+/// lead-in unable to know a branch, to be stepped in order from the
+/// history the piece before ended with.
 enum Stepped {
     Done(Vec<Verdict>),
     Rows(Vec<(Row, Estimate<f32>)>),
+    Deferred,
 }
 
 /// Row `i` of a piece's columns (`t_s`, then every estimate column but
@@ -223,35 +243,60 @@ struct Piece<'a> {
 impl Piece<'_> {
     /// Estimates the rows from `start` into `columns` (`t_s`, then every
     /// estimate column but `status`) and `status`, after the lead-in the
-    /// plausibility flags depend on; returns the rows' verdicts.
+    /// plausibility flags depend on, or from `from`, the history the rows
+    /// before left; returns the rows' verdicts and the history they leave.
     fn estimate(
         &self,
         start: usize,
         columns: &mut [&mut [f64]],
         status: &mut [u32],
-    ) -> Result<Stepped> {
-        let lead: Vec<_> = (start.saturating_sub(history::LEAD_IN)..start)
-            .filter_map(|r| read_row(self.table, self.cols, r).ok())
-            .map(|row| row.reading)
-            .collect();
-        let mut history = History::default();
-        history.lead_in(self.estimator, self.settings, &lead);
+        from: Option<History>,
+    ) -> Result<(Stepped, History)> {
+        let time = |r: usize| read_row(self.table, self.cols, r).ok().map(|row| row.t_s);
+        let mut last_t_s = start.checked_sub(1).and_then(time);
+        let mut history = match from {
+            Some(history) => history,
+            None => {
+                let first = start.saturating_sub(history::LEAD_IN);
+                let (mut lead, mut elapsed_us, mut t_s) = (Vec::new(), Vec::new(), None);
+                for row in (first..start).filter_map(|r| read_row(self.table, self.cols, r).ok()) {
+                    elapsed_us.push(filter::elapsed_us(t_s, row.t_s));
+                    t_s = Some(row.t_s);
+                    lead.push(row.reading);
+                }
+                let mut history = History::default();
+                // A lead-in from the first row is the whole's.
+                let exact = history.lead_in(self.estimator, self.settings, &lead, &elapsed_us);
+                if !(exact || first == 0) {
+                    return Ok((Stepped::Deferred, History::default()));
+                }
+                history
+            }
+        };
+        let mut elapsed = |t_s: f64| {
+            let us = filter::elapsed_us(last_t_s, t_s);
+            last_t_s = Some(t_s);
+            us
+        };
         if self.settings.filter {
             let rows = (start..start + status.len()).map(|r| {
                 let row = read_row(self.table, self.cols, r)?;
-                let e = history.step(self.estimator, self.settings, &row.reading);
+                let us = elapsed(row.t_s);
+                let e = history.step(self.estimator, self.settings, &row.reading, us);
                 Ok((row, e))
             });
-            return rows.collect::<Result<_>>().map(Stepped::Rows);
+            let rows = rows.collect::<Result<_>>()?;
+            return Ok((Stepped::Rows(rows), history));
         }
         let mut verdicts = Vec::with_capacity(status.len());
         for (i, word) in status.iter_mut().enumerate() {
             let row = read_row(self.table, self.cols, start + i)?;
-            let e = history.step(self.estimator, self.settings, &row.reading);
+            let us = elapsed(row.t_s);
+            let e = history.step(self.estimator, self.settings, &row.reading, us);
             let (frame, verdict) = finish_row(&row, &e, self.cols.n);
             put_row(columns, i, row.t_s, &frame, self.cols.n, word);
             verdicts.push(verdict);
         }
-        Ok(Stepped::Done(verdicts))
+        Ok((Stepped::Done(verdicts), history))
     }
 }
