@@ -39,12 +39,7 @@ fn main() -> Result<()> {
     println!("cargo:rerun-if-changed={}", calibration_path.display());
     let text = fs::read_to_string(&calibration_path)?;
     let estimator = calfile::parse(&text).map_err(|e| format!("calibration.toml: {e}"))?;
-    let mut sample_cal = estimator.calibration().clone();
-    // As the device's blob carries it: without the hysteresis models
-    // (`Actuator::hysteresis`), so the step here is the device's.
-    for a in sample_cal.actuators.iter_mut() {
-        a.hysteresis = Default::default();
-    }
+    let sample_cal = estimator.calibration().clone();
     if sample_cal.actuators.len() != 6 {
         return Err("the vectors are written for the sample's six actuators".into());
     }
@@ -164,6 +159,9 @@ struct Case {
     filter: Filter<f32>,
     /// Microseconds since the reading before.
     elapsed_us: u32,
+    /// The branches the step sees; `None`: the volumes stood still since
+    /// the reading before.
+    branch: Option<Branch<f32>>,
     /// The exact status and (if given) alarm an edge case must come out with.
     must: Option<(Status, Option<bool>)>,
 }
@@ -185,6 +183,7 @@ impl Case {
             contact: ContactState::default(),
             filter: Filter::default(),
             elapsed_us: SAMPLE_PERIOD_US,
+            branch: None,
             must: None,
         }
     }
@@ -202,6 +201,7 @@ impl Case {
         Self {
             filter: row.filter.clone(),
             elapsed_us: row.elapsed_us,
+            branch: Some(row.branch),
             ..self
         }
     }
@@ -227,6 +227,11 @@ impl Case {
     fn vector(&self, seq: u32, cal64: &Calibration<f64>) -> Result<StepVector> {
         // The reference computes in f64 on the numbers the device holds.
         let cal32 = cal64.cast::<f32>();
+        let branch = self.branch.unwrap_or_else(|| {
+            let (mut b, v) = (Branch::default(), &self.reading.volumes_ul);
+            b.update(&cal32, v, v, self.elapsed_us);
+            b
+        });
         let reference = Estimator::<f64>::new(cal32.cast())
             .map_err(|e| format!("{}: calibration refused: {e}", self.label))?;
         let device = Estimator::<f32>::new(cal32)
@@ -249,7 +254,7 @@ impl Case {
             &settings,
             &self.reading,
             self.moving,
-            &Branch::default(),
+            &branch,
             &mut after,
             &mut contact_after,
         );
@@ -280,7 +285,7 @@ impl Case {
                     &settings64,
                     &reading64,
                     self.moving,
-                    &Branch::default(),
+                    &branch.cast(),
                     &mut self.preload.cast(),
                     &mut { self.contact },
                 );
@@ -295,6 +300,7 @@ impl Case {
             contact_after,
             filter: self.filter.clone(),
             elapsed_us: self.elapsed_us,
+            branch,
             filter_after,
             frame: heapless::Vec::from_slice(encoded).map_err(|_| "frame too long")?,
         })
@@ -331,6 +337,8 @@ struct TrialRow {
     contact: ContactState,
     filter: Filter<f32>,
     elapsed_us: u32,
+    /// The branches the step sees at this reading (taken in with it).
+    branch: Branch<f32>,
 }
 
 /// Evenly spaced rows of each trial, as the host parses them (f64, then f32),
@@ -398,6 +406,7 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
                 contact: before.1,
                 filter: before.2,
                 elapsed_us,
+                branch: *history.branch(),
             });
         }
     }
@@ -447,7 +456,10 @@ fn invalid_calibrations(sample: &Calibration<f64>) -> Vec<(&'static str, Calibra
         c
     };
     vec![
-        ("version 2", with(&|c| c.version = CALIBRATION_VERSION + 1)),
+        (
+            "a later version",
+            with(&|c| c.version = CALIBRATION_VERSION + 1),
+        ),
         ("no actuators", with(&|c| c.actuators.clear())),
         (
             "sensor range reversed",

@@ -19,7 +19,7 @@
 //! relaxation's settling, a rate branch at once) it is the branch, whatever
 //! it started from.
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Serialize, Serializer};
 
 use crate::{Calibration, MAX_ACTUATORS, Real};
 
@@ -151,7 +151,8 @@ impl<T: Real> Hysteresis<T> {
 /// Per actuator, the interval `[s_lo, s_hi]` its branch is known to lie in
 /// (see the module's doc): `[−1, 1]` at first and wherever a volume went
 /// missing; `[0, 0]` for an actuator without a model.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "T: Real")]
 pub struct Branch<T: Real> {
     lo: [T; MAX_ACTUATORS],
     hi: [T; MAX_ACTUATORS],
@@ -203,6 +204,15 @@ impl<T: Real> Branch<T> {
         }
     }
 
+    /// Converts to another scalar type.
+    pub fn cast<U: Real>(&self) -> Branch<U> {
+        let c = |x: &T| U::of(x.to_f64());
+        Branch {
+            lo: self.lo.each_ref().map(c),
+            hi: self.hi.each_ref().map(c),
+        }
+    }
+
     /// Every one of the first `n` actuators' branches known (one point).
     pub fn settled(&self, n: usize) -> bool {
         self.lo
@@ -210,6 +220,21 @@ impl<T: Real> Branch<T> {
             .zip(&self.hi)
             .take(n)
             .all(|(lo, hi)| lo == hi)
+    }
+}
+
+/// `h` as [`crate::Actuator`] writes it: to a binary format (the device's
+/// postcard blob, positional) always; to a human-readable one (the TOML
+/// file) only where it is a model, so that a file without one has no
+/// table, as files from before hysteresis models.
+pub fn serialize_for_format<T: Real, S: Serializer>(
+    h: &Hysteresis<T>,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
+    if serializer.is_human_readable() {
+        h.model().serialize(serializer)
+    } else {
+        h.serialize(serializer)
     }
 }
 

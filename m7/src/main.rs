@@ -195,6 +195,7 @@ fn check_steps(
             preload,
             contact,
             filter,
+            branch: _,
         } = carried;
         if preload != vector.preload_after {
             say!("mismatch preload {}", vector.label);
@@ -317,6 +318,7 @@ fn carried_before(vector: &StepVector) -> step::Carried {
         preload: vector.preload.clone(),
         contact: vector.contact,
         filter: vector.filter.clone(),
+        branch: vector.branch,
     }
 }
 

@@ -8,12 +8,15 @@ use estimator_core::hysteresis::Branch;
 use estimator_core::{ContactState, Estimate, Estimator, Filter, Preload, Reading, Settings};
 
 /// What the step carries from one reading to the next, as the device
-/// keeps it: the preloads learnt, the contact's history, the filter.
+/// keeps it: the preloads learnt, the contact's history, the filter, and
+/// the membranes' branches (which the step reads; the device's history
+/// takes each reading into them before the step).
 #[derive(Debug, Clone)]
 pub struct Carried {
     pub preload: Preload<f32>,
     pub contact: ContactState,
     pub filter: Filter<f32>,
+    pub branch: Branch<f32>,
 }
 
 impl Carried {
@@ -31,7 +34,7 @@ impl Carried {
             settings,
             reading,
             moving,
-            &Branch::default(),
+            &self.branch,
             &mut self.preload,
             &mut self.contact,
         )

@@ -2,6 +2,7 @@
 //! the M7. Both include this one file, so its layout is defined once; each
 //! file in `OUT_DIR` is a plain sequence of postcard values.
 
+use estimator_core::hysteresis::Branch;
 use estimator_core::{
     Calibration, CalibrationError, ContactState, Deflection, Estimate, Filter, MAX_ACTUATORS,
     Preload, Reading, Real, Wrench,
@@ -87,6 +88,8 @@ pub struct StepVector {
     pub filter: Filter<f32>,
     /// Microseconds since the reading before (the filter's step).
     pub elapsed_us: u32,
+    /// The branches the step sees at this reading (its state).
+    pub branch: Branch<f32>,
     /// The host's filter state after this reading.
     pub filter_after: Filter<f32>,
     /// The host's frame of [`frame`] for this estimate, as `protocol::encode` writes it.
