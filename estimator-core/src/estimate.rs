@@ -322,12 +322,15 @@ impl<T: Real> Estimator<T> {
     /// `i + 1`'s volume moved lately ([`crate::motion::Motion`]). `branch`
     /// holds each actuator's hysteresis branch ([`crate::hysteresis`]):
     /// with a model, the offset of its interval's midpoint comes out of
-    /// `P_ext`, and the pressure's variance gains the interval's half-width
-    /// (never less, while it is not one point, than the error model's
-    /// hysteresis while the volume moved lately), and once it is one point
-    /// the model's held-out error while the volume moved lately. Without a
-    /// model, the pressure has the error model's hysteresis in its variance
-    /// while the volume moved lately. `preload` is the
+    /// `P_ext`, and while the volume moved lately the pressure's variance
+    /// gains the interval's half-width (never less, while it is not one
+    /// point, than the error model's hysteresis), once it is one point the
+    /// model's held-out error. Without a model, the pressure has the error
+    /// model's hysteresis in its variance while the volume moved lately. At
+    /// rest the error model's offsets at rest hold what lingers of a branch
+    /// either way (measured against the mid-curve on levels reached by
+    /// inflating: the step assumes, as it does for the shared offset, that
+    /// a volume at rest was last inflated). `preload` is the
     /// window of preloads learnt ([`crate::preload`]): the step takes this
     /// reading into it, and learns from it where every actuator holds.
     /// `contact` is each actuator's contact history ([`crate::contact`]):
@@ -438,12 +441,17 @@ impl<T: Real> Estimator<T> {
                     let mut pressure_kpa2 = e.pressure_kpa2;
                     let hysteresis_kpa2 = if moved { e.hysteresis_kpa2 } else { T::zero() };
                     pressure_kpa2 += match on_branch {
+                        // At rest, and without a model, as without one:
+                        // the error model's offsets at rest (measured on
+                        // levels reached by inflating, against the
+                        // mid-curve) hold what lingers of a branch.
+                        _ if !moved => T::zero(),
                         None => hysteresis_kpa2,
                         // Unknown: the interval's, at least as wide as
                         // without the model (safety first).
                         Some((spread_kpa2, false, _)) => wider(spread_kpa2, hysteresis_kpa2),
                         // Known: what the model left on held-out sweeps.
-                        Some((_, true, held_out_kpa)) if moved && held_out_kpa > T::zero() => {
+                        Some((_, true, held_out_kpa)) if held_out_kpa > T::zero() => {
                             held_out_kpa * held_out_kpa
                         }
                         Some((_, true, _)) => hysteresis_kpa2,

@@ -275,11 +275,7 @@ fn the_error_model_measures_noise_hysteresis_and_the_fits() {
     let mut noise = Noise(5);
     let inflation = hysteretic_sweeps(0.3, 0.1, &mut noise);
     let levels = [285.0, 380.0, 475.0, 570.0, 665.0];
-    // The sweeps' play lingers, and each level is reached by inflating:
-    // the truth is its upper branch, 0.3 kPa above the mid-curve.
-    let on_branch = loading_with(&levels, &mut noise, |_, _| 0.3);
-    let (act, _) = fit_actuator(90.0, 3.5, &inflation, &on_branch).unwrap();
-    assert!(act.hysteresis.width_ul > 0.0, "{:?}", act.hysteresis);
+    let (act, _) = fit_actuator(90.0, 3.5, &inflation, &loading(&levels, &mut noise)).unwrap();
     let model = &act.error_model;
     assert_eq!(model.len(), 5);
     for (l, &v) in model.iter().zip(&levels) {
@@ -424,21 +420,18 @@ fn more_levels_than_the_model_holds_are_thinned_keeping_the_ends() {
 }
 
 #[test]
-fn a_lingering_branch_the_play_explains_leaves_the_bound_and_a_loop_under_load_is_not_shared() {
+fn a_lingering_inflating_branch_is_the_shared_offset_and_a_loop_under_load_is_not() {
     let levels = [300.0, 450.0, 600.0];
     let inflation = hysteretic_sweeps(0.3, 0.1, &mut Noise(8));
-    // Every level reached by inflating: 0.2 kPa of the upper branch stays,
-    // where the sweeps' lingering play (as the step will take it out) says
-    // 0.3: only the 0.1 kPa below it is left, the actuator's own.
+    // Every level reached by inflating: 0.2 kPa of the upper branch stays.
     let lingering = loading_with(&levels, &mut Noise(9), |_, _| 0.2);
     let (act, report) = fit_actuator(90.0, 3.5, &inflation, &lingering).unwrap();
-    assert!(act.hysteresis.width_ul > 0.0, "{:?}", act.hysteresis);
     for l in &act.error_model {
         // Scaled, as every offset at rest is, by the conformal factor.
         let total = l.p_int_residual_kpa.hypot(l.shared_offset_kpa);
         let factor = report.conformal.factor;
-        assert!((total / factor - 0.1).abs() < 0.05, "{l:?} {factor}");
-        assert!(l.shared_offset_kpa < 0.03, "{l:?}");
+        assert!((total / factor - 0.2).abs() < 0.05, "{l:?} {factor}");
+        assert!(l.shared_offset_kpa > 0.8 * total, "{l:?}");
     }
     // A loop of the pressing (up while pressed, down while released, none
     // at rest): the actuator's own, never shared.

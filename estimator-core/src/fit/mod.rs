@@ -415,10 +415,8 @@ type FittedLevels = (Vec<Level, MAX_LEVELS>, Conformal, Option<Hysteresis<f64>>)
 /// conformal factor, and its hysteresis `model` with a play's relaxation
 /// set by the levels. A level was reached by inflating or deflating to it,
 /// so its `P_int` is on a branch, relaxing while the level is held: `a`
-/// is fitted to the pressure above that branch, and so is the rest of the
-/// error model (the offset at rest, the held-out blocks, the conformal
-/// factor), as the step takes the branch out with the model: the bound no
-/// longer carries what the model explains.
+/// is fitted to the pressure above that branch. The rest of the error
+/// model sees the pressure above the mid-curve, as the step does.
 fn fit_levels(
     loading: &[LoadingSample],
     ambient_kpa: f64,
@@ -489,24 +487,17 @@ fn fit_levels(
     });
     let model = play.or(model);
     let starts = play.map(|m| hysteresis::starts(&m, &spans));
-    // The pressure above the branch, as the step takes it with the model.
-    let p_on = |s: &LoadingSample| {
-        let offset = match (&play, &starts, level_of(s)) {
-            (Some(m), Some(starts), Some(g)) => match (starts.get(g), spans.get(g)) {
-                (Some(&start), Some(span)) => {
-                    hysteresis::loading_offset_kpa(m, start, span.time_s[0], s.t_s)
-                }
-                _ => 0.0,
-            },
-            _ => 0.0,
-        };
-        p_ext(s) - offset
-    };
     let mut on_branch = [LineFit::default(); MAX_LEVELS];
     for s in loading {
         let Some(g) = level_of(s) else { continue };
+        let offset = match (&play, &starts, spans.get(g)) {
+            (Some(m), Some(starts), Some(span)) => starts.get(g).map_or(0.0, |&start| {
+                hysteresis::loading_offset_kpa(m, start, span.time_s[0], s.t_s)
+            }),
+            _ => 0.0,
+        };
         if let Some(fit) = on_branch.get_mut(g) {
-            fit.add(p_on(s), s.force_mn);
+            fit.add(p_ext(s) - offset, s.force_mn);
         }
     }
     let mut levels: Vec<Level, MAX_LEVELS> = Vec::new();
@@ -544,12 +535,9 @@ fn fit_levels(
         if errors::block_count(first_s, last_s) < errors::MIN_BLOCKS {
             return Err(short);
         }
-        // What the step leaves: above the branch with a play (at rest a
-        // rate branch is on the mid-curve).
-        let rest_offset_kpa = errors::rest_offset_kpa(samples.clone(), &p_on, a.slope);
-        let held = errors::held_out(samples, group.time_s, &p_on, noise_p2, a.slope, k.spread_x)
+        let rest_offset_kpa = errors::rest_offset_kpa(samples.clone(), &p_ext, a.slope);
+        let held = errors::held_out(samples, group.time_s, &p_ext, noise_p2, a.slope, k.spread_x)
             .ok_or(FitError::DegenerateLevel { volume_ul })?;
-        let at_rest = if play.is_some() { a } else { mid };
         let level = Level {
             volume_ul,
             time_s: group.time_s,
@@ -559,7 +547,7 @@ fn fit_levels(
             stiffness_variance: held.stiffness_variance,
             pressure_white_kpa,
             pressure_noise_kpa: held.pressure_kpa,
-            p_int_residual_kpa: -at_rest.intercept / at_rest.slope,
+            p_int_residual_kpa: -mid.intercept / mid.slope,
             p_int_misfit_kpa: 0.0,
             rest_offset_kpa,
             reference_noise_mn: held.reference_noise_mn,
@@ -577,7 +565,7 @@ fn fit_levels(
     };
     let loading = errors::Loading {
         samples: loading,
-        p_ext: p_on,
+        p_ext,
         level_of: sorted,
     };
     let conformal = errors::conformal(&loading, &levels);
