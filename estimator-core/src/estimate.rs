@@ -321,8 +321,7 @@ impl<T: Real> Estimator<T> {
     /// bounds ("Error bounds"). `moving` has bit `i` set where actuator
     /// `i + 1`'s volume moved lately ([`crate::motion::Motion`]). `branch`
     /// holds each actuator's hysteresis branch ([`crate::hysteresis`]):
-    /// with a model, the offset of its interval's midpoint comes out of
-    /// `P_ext`, and while the volume moved lately the pressure's variance
+    /// with a model, while the volume moved lately the pressure's variance
     /// gains the interval's half-width (never less, while it is not one
     /// point, than the error model's hysteresis), once it is one point the
     /// model's held-out error. Without a model, the pressure has the error
@@ -408,19 +407,21 @@ impl<T: Real> Estimator<T> {
             if !(v >= lo && v <= hi) {
                 status |= Status::VOLUME_OUT_OF_RANGE;
             }
-            let (mut p_ext, transmission) = external_pressure(a, ambient, v, p);
+            let (p_ext, transmission) = external_pressure(a, ambient, v, p);
             let bit = 1u8 << i;
             let moved = moving & bit != 0;
-            // The branch's variance in place of the hysteresis (kPa²);
-            // `None`: no model, the hysteresis while it moved.
-            let mut on_branch = None;
-            if let Some(m) = a.hysteresis.model() {
+            // With a model, its branch's variance in place of the
+            // hysteresis (kPa²), and whether the branch is known; `None`:
+            // no model, the hysteresis while it moved. `P_ext` stays above
+            // the mid-curve: taken above the branch, the models as fitted
+            // (a rate the sweeps' one speed cannot identify, a play's
+            // relaxation) moved the forces further from the truth than the
+            // mid-curve does where the volumes move in contact.
+            let on_branch = a.hysteresis.model().map(|m| {
                 let [lo, hi] = branch.interval(i);
-                let half = T::of(0.5);
-                p_ext -= m.offset_kpa((lo + hi) * half);
-                let spread = m.offset_kpa((hi - lo) * half);
-                on_branch = Some((spread * spread, lo == hi, m.held_out_kpa));
-            }
+                let spread = m.offset_kpa((hi - lo) * T::of(0.5));
+                (spread * spread, lo == hi, m.held_out_kpa)
+            });
             let f_raw = transmission * p_ext;
             // eq. 10, with the noise floor as the default threshold
             let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);

@@ -1,8 +1,9 @@
 //! The hysteresis branch in the step: unknown at first, an interval that
 //! shrinks with the volume's travel and collapses onto the true branch,
-//! whose offset the step then takes out of `P_ext`; the same in chunks
-//! with a lingering play as whole, where the lead-in says it can be; and
-//! a calibration without a model estimating as before.
+//! whose known or unknown state sets the pressure's variance while the
+//! volume moves; the same in chunks with a lingering play as whole, where
+//! the lead-in says it can be; and a calibration without a model
+//! estimating as before.
 
 mod common;
 
@@ -112,7 +113,7 @@ fn the_interval_shrinks_with_the_travel_and_collapses_at_a_clamp_or_at_rest() {
 }
 
 #[test]
-fn after_a_full_sweep_the_step_takes_out_the_true_branch_and_narrows_the_bound() {
+fn after_a_full_sweep_the_branch_is_known_and_the_bound_takes_the_models_error_while_moving() {
     let est = with_model(play(0.0));
     let mid = Estimator::new(paper_calibration()).unwrap();
     let forces = [450.0; 6];
@@ -126,60 +127,34 @@ fn after_a_full_sweep_the_step_takes_out_the_true_branch_and_narrows_the_bound()
         first.get_or_insert(e);
     }
     assert_eq!(history.branch().interval(4), [1.0, 1.0]);
-    // Then held: the step's forces are the true ones, to rounding.
     let r = on_branch(&mid, 500.0, &forces, 0.3);
-    let mut e = history.step(&est, &settings, &r, CYCLE_US);
-    for _ in 0..200 {
-        e = history.step(&est, &settings, &r, CYCLE_US);
-    }
-    for (i, f) in e.forces_mn.iter().take(6).enumerate() {
-        assert!((f - 450.0).abs() < 1e-6, "actuator {}: {f}", i + 1);
-    }
-    // The mid-curve alone reads the branch as force: 0.3 kPa × a.
-    let mut plain = History::default();
-    let mut without = plain.step(&mid, &settings, &r, CYCLE_US);
-    for _ in 0..200 {
-        without = plain.step(&mid, &settings, &r, CYCLE_US);
-    }
-    let a = mid.calibration().actuators[0]
-        .transmission_mn_per_kpa
-        .eval(500.0);
-    assert!((without.forces_mn[0] - 450.0 - 0.3 * a).abs() < 1e-6);
+    let step = |model: &Estimator<f64>, moving: u8, branch: &Branch<f64>| {
+        let (preload, contact) = (&mut Preload::default(), &mut ContactState::default());
+        model.step(&settings, &r, moving, branch, preload, contact)
+    };
+    let moving = 0b11_1111;
+    let without = step(&mid, moving, &Branch::default());
+    let known = step(&est, moving, history.branch());
+    let unknown = step(&est, moving, &Branch::default());
+    // The forces are the mid-curve's either way (`P_ext` above it).
+    assert_eq!(known.forces_mn[..6], without.forces_mn[..6]);
     // Unknown, while it moved: no narrower than without the model.
-    let unknown = est.step(
-        &settings,
-        &r,
-        0b11_1111,
-        &Branch::default(),
-        &mut Preload::default(),
-        &mut ContactState::default(),
-    );
-    let moving_mid = mid.step(
-        &settings,
-        &r,
-        0b11_1111,
-        &Branch::default(),
-        &mut Preload::default(),
-        &mut ContactState::default(),
-    );
-    assert!(unknown.tip_bound_mm >= moving_mid.tip_bound_mm);
+    assert!(unknown.tip_bound_mm >= without.tip_bound_mm);
     // Known, moving: the model's held-out error (0.05 kPa) in place of the
     // hysteresis (0.3 kPa): narrower.
-    let known = est.step(
-        &settings,
-        &r,
-        0b11_1111,
-        history.branch(),
-        &mut Preload::default(),
-        &mut ContactState::default(),
-    );
     assert!(
-        known.tip_bound_mm < moving_mid.tip_bound_mm,
+        known.tip_bound_mm < without.tip_bound_mm,
         "{} {}",
         known.tip_bound_mm,
-        moving_mid.tip_bound_mm
+        without.tip_bound_mm
     );
     assert!(first.is_some_and(|e| e.tip_bound_mm >= known.tip_bound_mm));
+    // At rest, the branch adds nothing: the error model's offsets at rest.
+    let at_rest = step(&est, 0, history.branch());
+    assert_eq!(
+        format!("{at_rest:?}"),
+        format!("{:?}", step(&mid, 0, &Branch::default()))
+    );
 }
 
 /// The step as the device runs it, row by row.
@@ -224,9 +199,12 @@ fn in_chunks_a_lingering_play_gives_the_whole_where_the_lead_in_says_it_can() {
         let lead = &readings[cut - LEAD_IN..cut];
         if !history.lead_in(&est, &settings, lead, &elapsed) {
             // Where it cannot know, the rows of the whole need the whole's
-            // history: a fresh interval's midpoint is not the branch.
-            let b = history.step(&est, &settings, &readings[cut], CYCLE_US);
-            assert_ne!(format!("{:?}", whole[cut]), format!("{b:?}"), "row {cut}");
+            // history: a fresh interval is not the branch.
+            let mut all = History::default();
+            for r in &readings[..cut] {
+                all.step(&est, &settings, r, CYCLE_US);
+            }
+            assert_ne!(all.branch(), history.branch(), "cut {cut}");
             deferred += 1;
             continue;
         }

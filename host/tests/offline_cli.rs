@@ -601,8 +601,13 @@ fn tiled_trial(dir: &Path, rows: usize) -> PathBuf {
 /// the core as the device runs it: the step with its history, the filter
 /// (if on) and the latch.
 fn row_by_row(trial: &Path, filter: bool) -> Vec<u8> {
+    row_by_row_with(Path::new(&sample("calibration.toml")), trial, filter)
+}
+
+/// [`row_by_row`] with the calibration at `calibration`.
+fn row_by_row_with(calibration: &Path, trial: &Path, filter: bool) -> Vec<u8> {
     use estimator_core::{AlarmLatch, Filter, History, Reading, Settings, filter::elapsed_us};
-    let calibration = otosense::calibration_file::read(Path::new(&sample("calibration.toml")))
+    let calibration = otosense::calibration_file::read(calibration)
         .unwrap()
         .calibration()
         .cast::<f32>();
@@ -671,4 +676,69 @@ fn estimate_in_pieces_is_the_core_row_by_row_with_the_filter_on_and_off() {
         outputs.push(written);
     }
     assert_ne!(outputs[0], outputs[1], "the filter changed nothing");
+}
+
+#[test]
+fn estimate_in_pieces_is_the_core_row_by_row_with_a_lingering_play() {
+    let dir = tempfile::tempdir().unwrap();
+    // The sample's calibration with a play of 40 µL that never relaxes in
+    // every actuator: a branch no bounded window knows.
+    let text = std::fs::read_to_string(sample("calibration.toml")).unwrap();
+    let played: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("width_ul") {
+                "width_ul = 40.0".to_string()
+            } else if l.starts_with("rate_ul_s") {
+                "rate_ul_s = 0.0".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let calibration = write(dir.path(), "played.toml", played.as_bytes());
+    // Actuator 1 inflates 50 µL (settling its branch) a quarter in, then
+    // every 1,000 rows dips 0.5 µL for 50 rows, which a fresh interval
+    // cannot know and which sets the bound while it moves.
+    let tiled = std::fs::read_to_string(tiled_trial(dir.path(), 20_000)).unwrap();
+    let mut lines = tiled.lines();
+    let mut out = format!("{}\n", lines.next().unwrap());
+    for (k, line) in lines.enumerate() {
+        let mut cells: Vec<String> = line.split(',').map(str::to_string).collect();
+        let v: f64 = cells[1].parse().unwrap();
+        let dip = k > 6_000 && k % 1_000 < 50;
+        let moved = (k.clamp(5_000, 5_100) - 5_000) as f64 * 0.5 - if dip { 0.5 } else { 0.0 };
+        cells[1] = format!("{:.3}", v + moved);
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    let trial = write(dir.path(), "moved.csv", out.as_bytes());
+    for filter in [false, true] {
+        let est = dir.path().join("est.csv");
+        let args = [
+            "estimate",
+            "--calibration",
+            calibration.to_str().unwrap(),
+            "--input",
+            trial.to_str().unwrap(),
+            "-o",
+            est.to_str().unwrap(),
+            "--zero",
+            "off",
+            "--filter",
+            if filter { "on" } else { "off" },
+        ];
+        let run = otosense(&args);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let written = std::fs::read(&est).unwrap();
+        assert!(
+            written == row_by_row_with(&calibration, &trial, filter),
+            "--filter {filter}: not the core's rows"
+        );
+    }
 }

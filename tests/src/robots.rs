@@ -717,6 +717,8 @@ impl Robot {
                     p_int_gauge_kpa: hermite(&a.p_int_kpa),
                     transmission_mn_per_kpa: hermite(&a.a_mn_per_kpa),
                     stiffness_n_per_mm: hermite(&a.k_n_per_mm),
+                    // Row by row on the mid-curve: no branch model.
+                    hysteresis: Default::default(),
                     ..ours.clone()
                 }
             })

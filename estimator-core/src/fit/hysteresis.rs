@@ -3,10 +3,11 @@
 //! `P_int` curve, with the segments chosen for the whole, and the branch's
 //! amplitude by least squares on that curve's residuals) and scored on
 //! the other, the branch run over the whole recording in time order. The
-//! candidates, simplest first: none; a play over the volume's travel
-//! ([`PLAY_WIDTHS`]); a rate-dependent branch ([`RATE_SHARES`]). The
-//! simplest whose held-out mean square is within one standard error of
-//! the best is chosen. A play's relaxation at rest is not in the sweeps
+//! candidates, in the order they claim more at rest: none; a
+//! rate-dependent branch ([`RATE_SHARES`]), 0 at rest; a play over the
+//! volume's travel ([`PLAY_WIDTHS`]), which stays on its branch. The first
+//! whose held-out mean square is within one standard error of the best is
+//! chosen. A play's relaxation at rest is not in the sweeps
 //! (they do not rest on a branch): the loading levels, each reached by
 //! inflating or deflating to it and then held, set it ([`relaxation`]),
 //! and their fit of `a` takes the branch's offset out of their pressure.
@@ -175,12 +176,16 @@ fn score_all(
         .filter(|b| b.0.is_finite())
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .copied()?;
-    let kinds = [Kind::None, Kind::Play, Kind::Rate];
-    let (kind, parameter) = kinds
+    // What claims least at rest first: none, a rate branch (0 at rest, as
+    // the mid-curve), then a play (a branch that stays): the step takes a
+    // play's lingering offset out, which a rate-dependent membrane the
+    // sweeps cannot tell from a narrow play does not have.
+    let order = [(Kind::None, 0), (Kind::Rate, 2), (Kind::Play, 1)];
+    let (kind, parameter) = order
         .iter()
-        .zip(&best)
+        .filter_map(|&(k, i)| best.get(i).map(|b| (k, b)))
         .find(|(_, b)| b.0 <= top.0 + top.1)
-        .map(|(k, b)| (*k, b.2))?;
+        .map(|(k, b)| (k, b.2))?;
     let rms = best.map(|b| {
         if b.0.is_finite() {
             libm::sqrt(b.0)
