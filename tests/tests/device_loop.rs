@@ -100,10 +100,11 @@ fn frames_carry_exactly_what_the_core_estimates() {
             let ambient = zeroing.ambient_kpa(core.calibration());
             core.set_ambient_kpa(&ambient);
         }
-        let mut e = history.step(&core, &Settings::default(), &r, 0);
-        // Filtered as the device does, a device fault starting it again.
+        // The time since the cycle before: the branches' and the filter's.
         let elapsed_us = last_us.map_or(0, |t: u64| (f.t_us - t) as u32);
         last_us = Some(f.t_us);
+        let mut e = history.step(&core, &Settings::default(), &r, elapsed_us);
+        // Filtered as the device does, a device fault starting it again.
         if f.status >> 16 == 0 {
             filter.apply(&Settings::default(), elapsed_us, &mut e);
         } else {
