@@ -8,6 +8,7 @@
 #[path = "src/vectors.rs"]
 mod vectors;
 
+use estimator_core::hysteresis::Branch;
 use std::{error::Error, fs, io::Read, path::Path};
 
 use estimator_core::{
@@ -158,6 +159,9 @@ struct Case {
     filter: Filter<f32>,
     /// Microseconds since the reading before.
     elapsed_us: u32,
+    /// The branches the step sees; `None`: the volumes stood still since
+    /// the reading before.
+    branch: Option<Branch<f32>>,
     /// The exact status and (if given) alarm an edge case must come out with.
     must: Option<(Status, Option<bool>)>,
 }
@@ -179,6 +183,7 @@ impl Case {
             contact: ContactState::default(),
             filter: Filter::default(),
             elapsed_us: SAMPLE_PERIOD_US,
+            branch: None,
             must: None,
         }
     }
@@ -196,6 +201,7 @@ impl Case {
         Self {
             filter: row.filter.clone(),
             elapsed_us: row.elapsed_us,
+            branch: Some(row.branch),
             ..self
         }
     }
@@ -221,6 +227,11 @@ impl Case {
     fn vector(&self, seq: u32, cal64: &Calibration<f64>) -> Result<StepVector> {
         // The reference computes in f64 on the numbers the device holds.
         let cal32 = cal64.cast::<f32>();
+        let branch = self.branch.unwrap_or_else(|| {
+            let (mut b, v) = (Branch::default(), &self.reading.volumes_ul);
+            b.update(&cal32, v, v, self.elapsed_us);
+            b
+        });
         let reference = Estimator::<f64>::new(cal32.cast())
             .map_err(|e| format!("{}: calibration refused: {e}", self.label))?;
         let device = Estimator::<f32>::new(cal32)
@@ -243,6 +254,7 @@ impl Case {
             &settings,
             &self.reading,
             self.moving,
+            &branch,
             &mut after,
             &mut contact_after,
         );
@@ -273,6 +285,7 @@ impl Case {
                     &settings64,
                     &reading64,
                     self.moving,
+                    &branch.cast(),
                     &mut self.preload.cast(),
                     &mut { self.contact },
                 );
@@ -287,6 +300,7 @@ impl Case {
             contact_after,
             filter: self.filter.clone(),
             elapsed_us: self.elapsed_us,
+            branch,
             filter_after,
             frame: heapless::Vec::from_slice(encoded).map_err(|_| "frame too long")?,
         })
@@ -323,6 +337,8 @@ struct TrialRow {
     contact: ContactState,
     filter: Filter<f32>,
     elapsed_us: u32,
+    /// The branches the step sees at this reading (taken in with it).
+    branch: Branch<f32>,
 }
 
 /// Evenly spaced rows of each trial, as the host parses them (f64, then f32),
@@ -377,7 +393,7 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
                 *history.contact(),
                 filter.clone(),
             );
-            let mut e = history.step(estimator, &Settings::default(), &reading);
+            let mut e = history.step(estimator, &Settings::default(), &reading, elapsed_us);
             filter.apply(&Settings::default(), elapsed_us, &mut e);
             if !picked(index) {
                 continue;
@@ -390,6 +406,7 @@ fn trial_rows(sample: &Path, estimator: &Estimator<f32>) -> Result<Vec<TrialRow>
                 contact: before.1,
                 filter: before.2,
                 elapsed_us,
+                branch: *history.branch(),
             });
         }
     }
@@ -615,7 +632,7 @@ fn contact_loss_cases(
     // The typical reading held long enough for its preloads to be learnt.
     let mut history = History::default();
     for _ in 0..2 * estimator_core::motion::MOVED_READINGS {
-        history.step(device, &Settings::default(), typical);
+        history.step(device, &Settings::default(), typical, 0);
     }
     let (learnt, held) = (history.preload().clone(), *history.contact());
     if learnt.learnt().is_none() {

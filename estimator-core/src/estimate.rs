@@ -16,6 +16,7 @@ use crate::{
     contact::{self, ContactState},
     error_model::errors_at,
     geometry::Geometry,
+    hysteresis::Branch,
     ldlt::Ldlt4,
     preload::{self, Preload},
 };
@@ -322,8 +323,17 @@ impl<T: Real> Estimator<T> {
 
     /// One estimate (docs/interfaces.md "The estimator") with its error
     /// bounds ("Error bounds"). `moving` has bit `i` set where actuator
-    /// `i + 1`'s volume moved lately ([`crate::motion::Motion`]): its
-    /// pressure then has its hysteresis in its variance. `preload` is the
+    /// `i + 1`'s volume moved lately ([`crate::motion::Motion`]). `branch`
+    /// holds each actuator's hysteresis branch ([`crate::hysteresis`]):
+    /// with a model, while the volume moved lately the pressure's variance
+    /// gains the interval's half-width (never less, while it is not one
+    /// point, than the error model's hysteresis), once it is one point the
+    /// model's held-out error. Without a model, the pressure has the error
+    /// model's hysteresis in its variance while the volume moved lately. At
+    /// rest the error model's offsets at rest hold what lingers of a branch
+    /// either way (measured against the mid-curve on levels reached by
+    /// inflating: the step assumes, as it does for the shared offset, that
+    /// a volume at rest was last inflated). `preload` is the
     /// window of preloads learnt ([`crate::preload`]): the step takes this
     /// reading into it, and learns from it where every actuator holds.
     /// `contact` is each actuator's contact history ([`crate::contact`]):
@@ -352,6 +362,7 @@ impl<T: Real> Estimator<T> {
         settings: &Settings<T>,
         reading: &Reading<T>,
         moving: u8,
+        branch: &Branch<T>,
         preload: &mut Preload<T>,
         contact_state: &mut ContactState,
     ) -> Estimate<T> {
@@ -401,12 +412,25 @@ impl<T: Real> Estimator<T> {
                 status |= Status::VOLUME_OUT_OF_RANGE;
             }
             let (p_ext, transmission) = external_pressure(a, ambient, v, p);
+            let bit = 1u8 << i;
+            let moved = moving & bit != 0;
+            // With a model, its branch's variance in place of the
+            // hysteresis (kPa²), and whether the branch is known; `None`:
+            // no model, the hysteresis while it moved. `P_ext` stays above
+            // the mid-curve: taken above the branch, the models as fitted
+            // (a rate the sweeps' one speed cannot identify, a play's
+            // relaxation) moved the forces further from the truth than the
+            // mid-curve does where the volumes move in contact.
+            let on_branch = a.hysteresis.model().map(|m| {
+                let [lo, hi] = branch.interval(i);
+                let spread = m.offset_kpa((hi - lo) * T::of(0.5));
+                (spread * spread, lo == hi, m.held_out_kpa)
+            });
             let f_raw = transmission * p_ext;
             // eq. 10, with the noise floor as the default threshold
             let threshold = settings.contact_threshold_mn.unwrap_or(a.noise_floor_mn);
             let above = f_raw - threshold;
             let row_touching = above > T::zero();
-            let bit = 1u8 << i;
             // Without an error model the rule alone decides (and the alarm
             // is up for `no_error_model`).
             let mut touching = row_touching;
@@ -420,9 +444,23 @@ impl<T: Real> Estimator<T> {
                     let below = above * above > band_z2 * white_mn2;
                     touching = ContactState::decide(since, row_touching, below, settings.filter);
                     let mut pressure_kpa2 = e.pressure_kpa2;
-                    if moving & bit != 0 {
-                        pressure_kpa2 += e.hysteresis_kpa2;
-                    }
+                    let hysteresis_kpa2 = if moved { e.hysteresis_kpa2 } else { T::zero() };
+                    pressure_kpa2 += match on_branch {
+                        // At rest, and without a model, as without one:
+                        // the error model's offsets at rest (measured on
+                        // levels reached by inflating, against the
+                        // mid-curve) hold what lingers of a branch.
+                        _ if !moved => T::zero(),
+                        None => hysteresis_kpa2,
+                        // Unknown: the interval's, at least as wide as
+                        // without the model (safety first).
+                        Some((spread_kpa2, false, _)) => wider(spread_kpa2, hysteresis_kpa2),
+                        // Known: what the model left on held-out sweeps.
+                        Some((_, true, held_out_kpa)) if held_out_kpa > T::zero() => {
+                            held_out_kpa * held_out_kpa
+                        }
+                        Some((_, true, _)) => hysteresis_kpa2,
+                    };
                     let raw = a2 * pressure_kpa2 + p_ext * p_ext * e.transmission + e.force_mn2;
                     // Out of contact the force is 0 whatever the noise:
                     // its variance is all kept as it is.

@@ -4,15 +4,19 @@
 //! with its deflection taken through an SVD pseudo-inverse of `K`, the kind
 //! of change to the hot path that the step's instruction budget must catch.
 
+use estimator_core::hysteresis::Branch;
 use estimator_core::{ContactState, Estimate, Estimator, Filter, Preload, Reading, Settings};
 
 /// What the step carries from one reading to the next, as the device
-/// keeps it: the preloads learnt, the contact's history, the filter.
+/// keeps it: the preloads learnt, the contact's history, the filter, and
+/// the membranes' branches (which the step reads; the device's history
+/// takes each reading into them before the step).
 #[derive(Debug, Clone)]
 pub struct Carried {
     pub preload: Preload<f32>,
     pub contact: ContactState,
     pub filter: Filter<f32>,
+    pub branch: Branch<f32>,
 }
 
 impl Carried {
@@ -30,6 +34,7 @@ impl Carried {
             settings,
             reading,
             moving,
+            &self.branch,
             &mut self.preload,
             &mut self.contact,
         )

@@ -3,10 +3,11 @@
 //! `P_int` curve, with the segments chosen for the whole, and the branch's
 //! amplitude by least squares on that curve's residuals) and scored on
 //! the other, the branch run over the whole recording in time order. The
-//! candidates, simplest first: none; a play over the volume's travel
-//! ([`PLAY_WIDTHS`]); a rate-dependent branch ([`RATE_SHARES`]). The
-//! simplest whose held-out mean square is within one standard error of
-//! the best is chosen. A play's relaxation at rest is not in the sweeps
+//! candidates, in the order they claim more at rest: none; a
+//! rate-dependent branch ([`RATE_SHARES`]), 0 at rest; a play over the
+//! volume's travel ([`PLAY_WIDTHS`]), which stays on its branch. The first
+//! whose held-out mean square is within one standard error of the best is
+//! chosen. A play's relaxation at rest is not in the sweeps
 //! (they do not rest on a branch): the loading levels, each reached by
 //! inflating or deflating to it and then held, set it from their samples
 //! without load ([`relaxation`]), and their fit of `a` takes the branch's
@@ -72,6 +73,7 @@ fn unit(kind: Kind, parameter: f64) -> Hysteresis<f64> {
         width_ul,
         relax_per_s: 0.0,
         rate_ul_s,
+        held_out_kpa: 0.0,
     }
 }
 
@@ -175,12 +177,16 @@ fn score_all(
         .filter(|b| b.0.is_finite())
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .copied()?;
-    let kinds = [Kind::None, Kind::Play, Kind::Rate];
-    let (kind, parameter) = kinds
+    // What claims least at rest first: none, a rate branch (0 at rest, as
+    // the mid-curve), then a play (a branch that stays): the step takes a
+    // play's lingering offset out, which a rate-dependent membrane the
+    // sweeps cannot tell from a narrow play does not have.
+    let order = [(Kind::None, 0), (Kind::Rate, 2), (Kind::Play, 1)];
+    let (kind, parameter) = order
         .iter()
-        .zip(&best)
+        .filter_map(|&(k, i)| best.get(i).map(|b| (k, b)))
         .find(|(_, b)| b.0 <= top.0 + top.1)
-        .map(|(k, b)| (*k, b.2))?;
+        .map(|(k, b)| (k, b.2))?;
     let rms = best.map(|b| {
         if b.0.is_finite() {
             libm::sqrt(b.0)
@@ -193,6 +199,9 @@ fn score_all(
         _ => {
             let mut m = unit(kind, parameter);
             m.amplitude_kpa = amplitude(&m, inflation, full);
+            // The error it leaves on the sweep it did not see.
+            let index = if kind == Kind::Play { 1 } else { 2 };
+            m.held_out_kpa = rms.get(index).copied().unwrap_or(f64::NAN);
             Some(m)
         }
     };
@@ -472,6 +481,7 @@ mod tests {
             width_ul: 40.0,
             relax_per_s: 0.0,
             rate_ul_s: 0.0,
+            held_out_kpa: 0.0,
         };
         let c = chosen(&sweeps(Some(truth)));
         assert_eq!(c.kind, Kind::Play, "{c:?}");
@@ -560,6 +570,7 @@ mod tests {
             width_ul: 40.0,
             relax_per_s,
             rate_ul_s: 0.0,
+            held_out_kpa: 0.0,
         };
         // A play in the force lowers the pressure while the force falls,
         // after it rose: under load, as a branch relaxing would.
