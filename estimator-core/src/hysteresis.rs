@@ -57,6 +57,32 @@ fn zero<T: Real>() -> T {
     T::zero()
 }
 
+impl Hysteresis<f64> {
+    /// A play of `amplitude_kpa` across `width_ul`, relaxing at rest at
+    /// `relax_per_s`, its held-out error not measured.
+    pub const fn play(amplitude_kpa: f64, width_ul: f64, relax_per_s: f64) -> Self {
+        Self {
+            amplitude_kpa,
+            width_ul,
+            relax_per_s,
+            rate_ul_s: 0.0,
+            held_out_kpa: 0.0,
+        }
+    }
+
+    /// A rate-dependent branch of `amplitude_kpa` at `rate_ul_s`, its
+    /// held-out error not measured.
+    pub const fn rate(amplitude_kpa: f64, rate_ul_s: f64) -> Self {
+        Self {
+            amplitude_kpa,
+            width_ul: 0.0,
+            relax_per_s: 0.0,
+            rate_ul_s,
+            held_out_kpa: 0.0,
+        }
+    }
+}
+
 /// Why a hysteresis model is invalid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InvalidHysteresis;
@@ -255,13 +281,7 @@ mod tests {
     use super::*;
 
     fn play(relax_per_s: f64) -> Hysteresis<f64> {
-        Hysteresis {
-            amplitude_kpa: 0.3,
-            width_ul: 40.0,
-            relax_per_s,
-            rate_ul_s: 0.0,
-            held_out_kpa: 0.0,
-        }
+        Hysteresis::play(0.3, 40.0, relax_per_s)
     }
 
     #[test]
@@ -284,13 +304,7 @@ mod tests {
 
     #[test]
     fn a_rate_branch_follows_the_speed_only() {
-        let r = Hysteresis {
-            amplitude_kpa: 0.2,
-            width_ul: 0.0,
-            relax_per_s: 0.0,
-            rate_ul_s: 60.0,
-            held_out_kpa: 0.0,
-        };
+        let r = Hysteresis::rate(0.2, 60.0);
         assert!((r.next(1.0, 0.6, 0.01) - 1.0f64.tanh()).abs() < 1e-12);
         assert_eq!(r.next(1.0, 0.0, 0.01), 0.0);
         assert!(r.validate().is_ok());

@@ -17,11 +17,8 @@ use estimator_core::{
 /// A play of 0.3 kPa across 40 µL (relaxing at `relax_per_s`).
 fn play(relax_per_s: f64) -> Hysteresis<f64> {
     Hysteresis {
-        amplitude_kpa: 0.3,
-        width_ul: 40.0,
-        relax_per_s,
-        rate_ul_s: 0.0,
         held_out_kpa: 0.05,
+        ..Hysteresis::play(0.3, 40.0, relax_per_s)
     }
 }
 

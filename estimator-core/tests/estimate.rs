@@ -316,13 +316,7 @@ fn calibration_is_validated() {
         })
     );
     const PLAY: estimator_core::hysteresis::Hysteresis<f64> =
-        estimator_core::hysteresis::Hysteresis {
-            amplitude_kpa: 0.3,
-            width_ul: 40.0,
-            relax_per_s: 0.5,
-            rate_ul_s: 0.0,
-            held_out_kpa: 0.0,
-        };
+        estimator_core::hysteresis::Hysteresis::play(0.3, 40.0, 0.5);
     assert_eq!(bad(|c| c.actuators[2].hysteresis = PLAY), None);
     assert_eq!(
         bad(|c| {

@@ -489,13 +489,7 @@ fn play_sweeps(play: &Hysteresis<f64>, noise: &mut Noise) -> Vec<InflationSample
 
 #[test]
 fn a_relaxing_play_is_learnt_and_taken_out_of_the_loading_fit() {
-    let play = Hysteresis {
-        amplitude_kpa: 0.3,
-        width_ul: 40.0,
-        relax_per_s: 0.7,
-        rate_ul_s: 0.0,
-        held_out_kpa: 0.0,
-    };
+    let play = Hysteresis::play(0.3, 40.0, 0.7);
     let levels = [250.0, 350.0, 450.0, 550.0, 650.0];
     // Each level inflated to just before its first sample: the upper
     // branch, relaxing while the level is held, 0.5 s without load before

@@ -64,16 +64,9 @@ pub struct Choice {
 
 /// A candidate's unit-amplitude model.
 fn unit(kind: Kind, parameter: f64) -> Hysteresis<f64> {
-    let (width_ul, rate_ul_s) = match kind {
-        Kind::Rate => (0.0, parameter),
-        _ => (parameter, 0.0),
-    };
-    Hysteresis {
-        amplitude_kpa: 1.0,
-        width_ul,
-        relax_per_s: 0.0,
-        rate_ul_s,
-        held_out_kpa: 0.0,
+    match kind {
+        Kind::Rate => Hysteresis::rate(1.0, parameter),
+        _ => Hysteresis::play(1.0, parameter, 0.0),
     }
 }
 
@@ -476,13 +469,7 @@ mod tests {
 
     #[test]
     fn a_play_is_found_and_no_hysteresis_is_none() {
-        let truth = Hysteresis {
-            amplitude_kpa: 0.4,
-            width_ul: 40.0,
-            relax_per_s: 0.0,
-            rate_ul_s: 0.0,
-            held_out_kpa: 0.0,
-        };
+        let truth = Hysteresis::play(0.4, 40.0, 0.0);
         let c = chosen(&sweeps(Some(truth)));
         assert_eq!(c.kind, Kind::Play, "{c:?}");
         let m = c.model.expect("a model");
@@ -565,13 +552,7 @@ mod tests {
 
     #[test]
     fn a_relaxation_is_found_where_the_load_is_off_not_in_a_loop_under_load() {
-        let play = |relax_per_s| Hysteresis {
-            amplitude_kpa: 0.3,
-            width_ul: 40.0,
-            relax_per_s,
-            rate_ul_s: 0.0,
-            held_out_kpa: 0.0,
-        };
+        let play = |relax_per_s| Hysteresis::play(0.3, 40.0, relax_per_s);
         // A play in the force lowers the pressure while the force falls,
         // after it rose: under load, as a branch relaxing would.
         assert_eq!(relax_found(&play(0.0), 0.3), 0.0, "a force play");
